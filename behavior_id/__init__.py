@@ -1,0 +1,8 @@
+"""behavior_id: identify and predict the maneuvers of traffic participants (MMAE)."""
+
+from behavior_id.core.constant_velocity import ConstantVelocity
+from behavior_id.core.lane_change import SinusoidalLaneChange
+from behavior_id.core.mmae_bank import MMAEBank
+
+__all__ = ["ConstantVelocity", "MMAEBank", "SinusoidalLaneChange"]
+__version__ = "0.1.0"

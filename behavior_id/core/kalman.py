@@ -1,0 +1,195 @@
+"""Extended Kalman filter steps for the maneuver models, compiled and batched.
+
+Pure functions in the style ``update(mean, cov, z) -> (mean, cov, log_lik)``: arrays in, arrays
+out, broadcast over any leading batch axes (tracks, models, ...). The measurement is the
+position, ``z = H x + v`` with ``H = [[1, 0, 0, 0], [0, 0, 1, 0]]`` and ``v ~ N(0, R)``.
+
+The ``*_kernel`` functions loop over one flat batch axis and are what the bank calls on its
+contiguous arrays; the wrappers broadcast and flatten for general use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from behavior_id.core.batching import broadcast_flat
+from behavior_id.core.motion_model import N_PARAMS, lateral_row, lateral_velocity_next
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+# Each kernel holds its equations in its own loop body over the N filters. Calling a compiled
+# per-filter function with array arguments instead cost reference-count updates per call, which
+# made a step 2.5 to 3 times slower.
+#
+# Row broadcasting: filter i uses Q[i % len(Q)] and R[i % len(R)], so a single matrix or one per
+# model (filters laid out track-major, model-minor) serves every filter; and z[i // (N / len(z))],
+# so one measurement row serves the M filters of a track.
+
+
+@njit(cache=True)
+def predict_kernel(x, P, p, Q, dt, x_out, P_out):  # noqa: D417
+    """EKF predict of ``N`` filters: ``x- = f(x)``, ``P- = F P F' + Q``, ``F = df/dx`` at x.
+
+    ``F = [[1, T, 0, 0], [0, 1, 0, 0], [0, 0, 1, T], [a, b, c, d]]`` for every model of the family
+    (:mod:`.motion_model`), so ``F P F'`` is written out in scalars. ``P`` is taken as symmetric
+    (its upper triangle is read) and ``Q`` is symmetrised.
+
+    Args:
+        x, P, p: (N, 4), (N, 4, 4), (N, 4).
+        Q: (K, 4, 4); filter i uses ``Q[i % K]``.
+        dt: Sampling time [s].
+        x_out, P_out: Outputs (N, 4), (N, 4, 4); must not alias the inputs.
+    """
+    n_q = Q.shape[0]
+    for i in range(x.shape[0]):
+        q = i % n_q
+        mode, amp, length, start = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
+        px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        a, b, c, d = lateral_row(mode, amp, length, start, px, vx, dt)  # last row of F
+        x_out[i, 0] = px + vx * dt  # x- = f(x)
+        x_out[i, 1] = vx
+        x_out[i, 2] = py + vy * dt
+        x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, px, vx, vy, dt)
+        p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
+        p11, p12, p13 = P[i, 1, 1], P[i, 1, 2], P[i, 1, 3]
+        p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
+        # M = F P
+        m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
+        m10, m11, m12, m13 = p01, p11, p12, p13
+        m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
+        m30 = a * p00 + b * p01 + c * p02 + d * p03
+        m31 = a * p01 + b * p11 + c * p12 + d * p13
+        m32 = a * p02 + b * p12 + c * p22 + d * p23
+        m33 = a * p03 + b * p13 + c * p23 + d * p33
+        # P- = M F' + Q (upper triangle, mirrored)
+        P_out[i, 0, 0] = m00 + dt * m01 + Q[q, 0, 0]
+        P_out[i, 1, 1] = m11 + Q[q, 1, 1]
+        P_out[i, 2, 2] = m22 + dt * m23 + Q[q, 2, 2]
+        P_out[i, 3, 3] = a * m30 + b * m31 + c * m32 + d * m33 + Q[q, 3, 3]
+        P_out[i, 0, 1] = P_out[i, 1, 0] = m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
+        P_out[i, 0, 2] = P_out[i, 2, 0] = m02 + dt * m03 + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
+        P_out[i, 0, 3] = P_out[i, 3, 0] = (a * m00 + b * m01 + c * m02 + d * m03
+                                           + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0]))
+        P_out[i, 1, 2] = P_out[i, 2, 1] = m12 + dt * m13 + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
+        P_out[i, 1, 3] = P_out[i, 3, 1] = (a * m10 + b * m11 + c * m12 + d * m13
+                                           + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1]))
+        P_out[i, 2, 3] = P_out[i, 3, 2] = (a * m20 + b * m21 + c * m22 + d * m23
+                                           + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2]))
+
+
+@njit(cache=True)
+def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):  # noqa: D417
+    """Kalman update of ``N`` filters with a position measurement (Joseph form).
+
+    A measurement row containing NaN means no measurement: the prior passes through and
+    ``log_lik`` and ``nis`` are NaN.
+
+    Args:
+        x, P: (N, 4), (N, 4, 4) priors.
+        z: (N / r, 2); filter i uses row ``i // r``.
+        R: (K, 2, 2); filter i uses ``R[i % K]``.
+        x_out, P_out, log_lik, nis: Outputs (N, 4), (N, 4, 4), (N,), (N,); must not alias.
+    """
+    n = x.shape[0]
+    per_row = n // z.shape[0]
+    n_r = R.shape[0]
+    K = np.empty((4, 2))
+    A = np.empty((4, 4))
+    for i in range(n):
+        k, q = i // per_row, i % n_r
+        if math.isnan(z[k, 0]) or math.isnan(z[k, 1]):
+            for r in range(4):
+                x_out[i, r] = x[i, r]
+                for s in range(4):
+                    P_out[i, r, s] = P[i, r, s]
+            log_lik[i] = math.nan
+            nis[i] = math.nan
+            continue
+        e0 = z[k, 0] - x[i, 0]  # innovation e = z - H x-
+        e1 = z[k, 1] - x[i, 2]
+        s00 = P[i, 0, 0] + R[q, 0, 0]  # E = H P- H' + R
+        s01 = 0.5 * (P[i, 0, 2] + P[i, 2, 0] + R[q, 0, 1] + R[q, 1, 0])
+        s11 = P[i, 2, 2] + R[q, 1, 1]
+        det = s00 * s11 - s01 * s01
+        i00 = s11 / det  # E^-1, closed form for 2 x 2
+        i01 = -s01 / det
+        i11 = s00 / det
+        for r in range(4):  # K = P- H' E^-1
+            K[r, 0] = P[i, r, 0] * i00 + P[i, r, 2] * i01
+            K[r, 1] = P[i, r, 0] * i01 + P[i, r, 2] * i11
+            x_out[i, r] = x[i, r] + K[r, 0] * e0 + K[r, 1] * e1  # x+ = x- + K e
+        for r in range(4):  # A = (I - K H) P-
+            for s in range(4):
+                A[r, s] = P[i, r, s] - K[r, 0] * P[i, 0, s] - K[r, 1] * P[i, 2, s]
+        for r in range(4):  # P+ = (I - K H) P- (I - K H)' + K R K'
+            for s in range(r, 4):
+                v = A[r, s] - A[r, 0] * K[s, 0] - A[r, 2] * K[s, 1] \
+                    + K[r, 0] * (R[q, 0, 0] * K[s, 0] + R[q, 0, 1] * K[s, 1]) \
+                    + K[r, 1] * (R[q, 1, 0] * K[s, 0] + R[q, 1, 1] * K[s, 1])
+                P_out[i, r, s] = v
+                P_out[i, s, r] = v
+        m = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
+        nis[i] = m
+        log_lik[i] = -0.5 * (m + math.log(det) + 2.0 * LOG_2PI)  # log N(e; 0, E)
+
+
+def predict(
+    x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF predict, broadcast over leading batch axes.
+
+    ``x- = f(x)``, ``P- = F P F' + Q``, ``F = df/dx`` at ``x``.
+
+    Args:
+        x: Means ``(..., 4)``.
+        P: Covariances ``(..., 4, 4)``.
+        params: Packed model parameters ``(..., 4)``.
+        Q: Process noise covariances ``(..., 4, 4)``.
+        dt: Sampling time T [s].
+
+    Returns:
+        The predicted means ``(..., 4)`` and covariances ``(..., 4, 4)``.
+    """
+    batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
+                               "P": (np.asarray(P, float), (4, 4)),
+                               "params": (np.asarray(params, float), (N_PARAMS,)),
+                               "Q": (np.asarray(Q, float), (4, 4))})
+    x_out, P_out = np.empty_like(f["x"]), np.empty_like(f["P"])
+    predict_kernel(f["x"], f["P"], f["params"], f["Q"], float(dt), x_out, P_out)
+    return x_out.reshape((*batch, 4)), P_out.reshape((*batch, 4, 4))
+
+
+def update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Kalman update with a position measurement, broadcast over leading batch axes.
+
+    ``e = z - H x``, ``E = H P H' + R``, ``K = P H' E^-1``, ``x+ = x + K e``,
+    ``P+ = (I - K H) P (I - K H)' + K R K'``, ``log_lik = log N(e; 0, E)``, ``nis = e' E^-1 e``.
+    A measurement row containing NaN means no measurement: the prior is kept and ``log_lik``
+    and ``nis`` are NaN.
+
+    Args:
+        x: Prior means ``(..., 4)``.
+        P: Prior covariances ``(..., 4, 4)``.
+        z: Measured positions ``(..., 2)`` as ``(x [m], y [m])``.
+        R: Measurement noise covariances ``(..., 2, 2)``.
+
+    Returns:
+        Posterior means, posterior covariances, log-likelihoods ``(...)`` and normalised
+        innovations squared ``(...)``.
+    """
+    batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
+                               "P": (np.asarray(P, float), (4, 4)),
+                               "z": (np.asarray(z, float), (2,)),
+                               "R": (np.asarray(R, float), (2, 2))})
+    n = f["x"].shape[0]
+    x_out, P_out = np.empty_like(f["x"]), np.empty_like(f["P"])
+    log_lik, nis = np.empty(n), np.empty(n)
+    update_kernel(f["x"], f["P"], f["z"], f["R"], x_out, P_out, log_lik, nis)
+    return (x_out.reshape((*batch, 4)), P_out.reshape((*batch, 4, 4)),
+            log_lik.reshape(batch), nis.reshape(batch))

@@ -1,0 +1,213 @@
+"""Classic Multiple Model Adaptive Estimation (MMAE) bank, batched over tracks and models.
+
+For each of ``n`` independent tracks the bank runs ``M`` maneuver filters side by side (paper
+section "Behavior identification model with multiple model filters"):
+
+1. model-specific filtering: an EKF predict and update per model (:mod:`.kalman`);
+2. model probability update, eqs (1)-(3), in log space (:func:`.mixture.update_log_weights`);
+3. combination, eqs (4)-(5) (:func:`.mixture.combine`).
+
+One :meth:`MMAEBank.step` serves every track and model with compiled loops over the flat
+``n * M`` filter axis; there is no Python loop over tracks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from behavior_id.core import argument_checks as check
+from behavior_id.core.kalman import predict_kernel, update_kernel
+from behavior_id.core.mixture import combine_kernel, log_weights_kernel
+from behavior_id.core.motion_model import N_PARAMS, MotionModel
+
+
+@dataclass(frozen=True)
+class BankState:
+    """Per-model filter state of a bank.
+
+    Attributes:
+        x: Per-model means ``(n, M, 4)``.
+        P: Per-model covariances ``(n, M, 4, 4)``.
+        log_w: Normalised model log-weights ``(n, M)``.
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+    log_w: np.ndarray
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+class MMAEBank:
+    """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
+
+    Args:
+        models: The ``M`` motion models, e.g. ``[ConstantVelocity(), SinusoidalLaneChange(...)]``;
+            weights are reported in this order.
+        dt: Sampling time T [s].
+        Q: Process noise covariance, ``(4, 4)`` for all models or ``(M, 4, 4)`` one per model.
+        R: Measurement noise covariance ``(2, 2)`` of the measured position [m^2].
+        x0: Initial state ``(4,)`` for every track or ``(n, 4)``, as ``(x, vx, y, vy)``.
+        P0: Initial covariance ``(4, 4)`` or ``(n, 4, 4)``.
+        weight_floor: Lower bound on every weight, ``0 <= floor < 1/M`` (0: classic MMAE).
+        n_tracks: Number of tracks when both ``x0`` and ``P0`` are given for a single track.
+
+    Raises:
+        ValueError: On a wrong shape, a non-finite value, a non-symmetric or non-PSD covariance
+            (R must be positive definite), or a floor outside its range.
+    """
+
+    def __init__(
+        self,
+        models: Sequence[MotionModel],
+        dt: float,
+        Q: np.ndarray,
+        R: np.ndarray,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        *,
+        weight_floor: float = 0.0,
+        n_tracks: int | None = None,
+    ) -> None:
+        models = tuple(models)
+        if not models or not all(isinstance(m, MotionModel) for m in models):
+            raise ValueError(f"models must be a non-empty sequence of MotionModel; got {models!r}")
+        m = len(models)
+        self.models = models
+        self.dt = check.positive_scalar("dt", dt)
+        self.weight_floor = check.real_number("weight_floor", weight_floor)
+        if not 0.0 <= self.weight_floor < 1.0 / m:
+            raise ValueError(f"weight_floor must be in [0, 1/M) = [0, {1.0 / m:.4g}); "
+                             f"got {weight_floor!r}")
+
+        Q = check.covariance("Q", check.float_array("Q", Q, [(4, 4), (m, 4, 4)]))
+        R = check.covariance("R", check.float_array("R", R, [(2, 2)]), definite=True)
+        x0 = check.finite("x0", check.float_array("x0", x0, [(4,), (-1, 4)]))
+        P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (-1, 4, 4)]))
+        sizes = {s for s in (x0.shape[0] if x0.ndim == 2 else None,
+                             P0.shape[0] if P0.ndim == 3 else None, n_tracks) if s is not None}
+        if len(sizes) > 1:
+            raise ValueError(f"x0, P0 and n_tracks disagree on the number of tracks: "
+                             f"x0 {x0.shape}, P0 {P0.shape}, n_tracks={n_tracks!r}")
+        n = sizes.pop() if sizes else 1
+        if not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n_tracks must be a positive integer; got {n!r}")
+
+        self.R = R
+        self.Q = np.broadcast_to(Q, (m, 4, 4)).copy()
+        params = np.stack([model.params for model in models])
+        self._params = np.ascontiguousarray(np.broadcast_to(params, (n, m, N_PARAMS)))
+        self.state = BankState(
+            x=np.ascontiguousarray(np.broadcast_to(x0[..., None, :] if x0.ndim == 2 else x0,
+                                                   (n, m, 4))),
+            P=np.ascontiguousarray(np.broadcast_to(P0[..., None, :, :] if P0.ndim == 3 else P0,
+                                                   (n, m, 4, 4))),
+            log_w=np.full((n, m), -np.log(m)),
+        )
+        self._log_lik = np.full((n, m), np.nan)
+        self._nis = np.full((n, m), np.nan)
+        self._x_mix, self._P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        self._prior = (np.empty((n * m, 4)), np.empty((n * m, 4, 4)))
+        combine_kernel(np.exp(self.state.log_w), self.state.x.reshape(-1, 4),
+                       self.state.P.reshape(-1, 4, 4), self._x_mix, self._P_mix)
+
+    # -- stepping -------------------------------------------------------------------------------
+
+    def step(self, z: np.ndarray) -> None:
+        """Advance every track by one predict and one update.
+
+        Args:
+            z: Measured positions ``(n, 2)`` as ``(x [m], y [m])`` in the road frame. A row of
+                NaN means no measurement for that track: predict only, weights unchanged.
+
+        Raises:
+            ValueError: If ``z`` has the wrong shape, contains an infinite value, or a row is
+                only partly NaN.
+        """
+        n, m = self.n_tracks, self.n_models
+        z = check.float_array("z", z, [(n, 2)])
+        missing = np.isnan(z)
+        partial = missing.any(axis=1) & ~missing.all(axis=1)
+        if partial.any() or np.isinf(z).any():
+            bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
+            raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
+                             f"got {check.show(z[bad])}")
+        s = self.state
+        x_prior, P_prior = self._prior  # internal scratch, never exposed
+        predict_kernel(s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4),
+                       self._params.reshape(-1, N_PARAMS), self.Q, self.dt, x_prior, P_prior)
+        new = BankState(x=np.empty_like(s.x), P=np.empty_like(s.P), log_w=np.empty_like(s.log_w))
+        log_lik, nis = np.empty((n, m)), np.empty((n, m))
+        update_kernel(x_prior, P_prior, z, self.R[None], new.x.reshape(-1, 4),
+                      new.P.reshape(-1, 4, 4), log_lik.reshape(-1), nis.reshape(-1))
+        log_weights_kernel(s.log_w, log_lik, self.weight_floor, new.log_w)
+        x_mix, P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        combine_kernel(np.exp(new.log_w), new.x.reshape(-1, 4), new.P.reshape(-1, 4, 4),
+                       x_mix, P_mix)
+        self.state = new
+        self._log_lik, self._nis = log_lik, nis
+        self._x_mix, self._P_mix = x_mix, P_mix
+
+    # -- reading --------------------------------------------------------------------------------
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of tracks n."""
+        return self.state.log_w.shape[0]
+
+    @property
+    def n_models(self) -> int:
+        """Number of models M."""
+        return len(self.models)
+
+    @property
+    def model_names(self) -> tuple[str, ...]:
+        """Model names, in the order of the weight columns."""
+        return tuple(model.name for model in self.models)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Model weights ``(n, M)``, in the order of ``models``."""
+        return np.exp(self.state.log_w)
+
+    @property
+    def log_weights(self) -> np.ndarray:
+        """Model log-weights ``(n, M)``."""
+        return _readonly(self.state.log_w)
+
+    @property
+    def model_x(self) -> np.ndarray:
+        """Per-model state estimates ``(n, M, 4)``."""
+        return _readonly(self.state.x)
+
+    @property
+    def model_P(self) -> np.ndarray:
+        """Per-model covariances ``(n, M, 4, 4)``."""
+        return _readonly(self.state.P)
+
+    @property
+    def log_likelihood(self) -> np.ndarray:
+        """Per-model measurement log-likelihoods ``(n, M)`` of the last step (NaN if none)."""
+        return _readonly(self._log_lik)
+
+    @property
+    def nis(self) -> np.ndarray:
+        """Per-model normalised innovation squared ``(n, M)`` of the last step (NaN if none)."""
+        return _readonly(self._nis)
+
+    @property
+    def x(self) -> np.ndarray:
+        """Combined state estimate ``(n, 4)``, eq. (4)."""
+        return _readonly(self._x_mix)
+
+    @property
+    def P(self) -> np.ndarray:
+        """Combined covariance ``(n, 4, 4)``, eq. (5)."""
+        return _readonly(self._P_mix)
