@@ -1,0 +1,73 @@
+"""Atomic writing of result files: write to a temporary name in the same folder, then rename.
+
+An interrupted run therefore never leaves a partial file, and never truncates a finished one.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pandas as pd
+
+#: Float format of every CSV, so the same numbers always give the same bytes.
+CSV_FLOAT_FORMAT = "%.10g"
+
+
+@contextmanager
+def _replacing(path: Path) -> Iterator[Path]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_with(path: str | Path, writer: Callable[[Path], None]) -> Path:
+    """Write a file atomically with ``writer(tmp_path)``.
+
+    Args:
+        path: Final destination.
+        writer: Writes the whole content to the temporary path it is given.
+
+    Returns:
+        The destination path.
+    """
+    path = Path(path)
+    with _replacing(path) as tmp:
+        writer(tmp)
+    return path
+
+
+def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
+    """Write a table as CSV atomically, with a fixed float format and no index.
+
+    Args:
+        frame: The table.
+        path: Destination.
+
+    Returns:
+        The destination path.
+    """
+    return write_with(path, lambda tmp: frame.to_csv(tmp, index=False,
+                                                     float_format=CSV_FLOAT_FORMAT))
+
+
+def write_text(text: str, path: str | Path) -> Path:
+    """Write a text file atomically.
+
+    Args:
+        text: The content.
+        path: Destination.
+
+    Returns:
+        The destination path.
+    """
+    return write_with(path, lambda tmp: tmp.write_text(text))

@@ -1,0 +1,174 @@
+"""Benchmark: vehicle-steps per second of the batched bank against a per-track filterpy loop.
+
+One vehicle-step is one track advanced by all M filters (predict and update), the weight update
+and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
+on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
+timed as the best of several repeats.
+
+The filterpy loop costs the same per track whatever n is (its filters are independent Python
+objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from filterpy.kalman import KalmanFilter, MMAEFilterBank
+
+from behavior_id.atomic_io import write_csv
+from behavior_id.core.constant_velocity import ConstantVelocity
+from behavior_id.core.kalman import predict_kernel, update_kernel
+from behavior_id.core.lane_change import SinusoidalLaneChange
+from behavior_id.core.mixture import combine_kernel, log_weights_kernel
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.motion_model import MotionModel
+
+DT = 0.1
+MODELS: list[MotionModel] = [ConstantVelocity(), SinusoidalLaneChange("left", 3.7, 150.0),
+                             SinusoidalLaneChange("right", 3.7, 150.0)]
+Q = 1e-3 * np.eye(4)
+R = 2.5e-3 * np.eye(2)
+X0 = np.array([0.0, 10.0, 0.0, 0.0])
+P0 = 1e-2 * np.eye(4)
+REPEATS = 3
+
+
+def _lane_change_predict(x: np.ndarray, amplitude: float, length: float
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Plain-numpy transition and exact Jacobian of a lane change starting at 0 (the baseline)."""
+    px, vx, py, vy = x
+    u = px + vx * DT
+    F = np.array([[1.0, DT, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, DT], [0, 0, 0, 0]])
+    vy_next = 0.0
+    if 0.0 <= u <= length:
+        k = np.pi / length
+        vy_next = amplitude * k * vx / 2 * np.sin(k * u)
+        F[3, 0] = amplitude / 2 * k * k * vx * np.cos(k * u)
+        F[3, 1] = amplitude / 2 * k * (np.sin(k * u) + k * vx * DT * np.cos(k * u))
+    return np.array([u, vx, py + vy * DT, vy_next]), F
+
+
+class _ModelKF(KalmanFilter):
+    """filterpy KalmanFilter; the lane-change models override predict with a numpy EKF step."""
+
+    def __init__(self, model: MotionModel) -> None:
+        super().__init__(dim_x=4, dim_z=2)
+        self.lane_change = model.params[1:3] if isinstance(model, SinusoidalLaneChange) else None
+        self.F = np.array([[1.0, DT, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, DT], [0, 0, 0, 1.0]])
+        self.x = X0.copy()
+        self.P = P0.copy()
+        self.Q = Q.copy()
+        self.R = R.copy()
+        self.H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+
+    def predict(self, u=None, B=None, F=None, Q=None) -> None:
+        if self.lane_change is None:
+            super().predict()  # filterpy's own linear predict
+            return
+        self.x, F = _lane_change_predict(self.x, *self.lane_change)  # x- = f(x), F = df/dx
+        self.P = F @ self.P @ F.T + self.Q  # P- = F P F' + Q
+
+
+def _measurements(n: int, steps: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    t = DT * np.arange(1, steps + 1)
+    truth = np.stack([X0[0] + X0[1] * t, np.zeros_like(t)], axis=-1)
+    return truth + 0.05 * rng.standard_normal((n, steps, 2))
+
+
+def _best_of(fn: Callable[[], None]) -> float:
+    best = np.inf
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def time_bank(n: int, steps: int) -> float:
+    """Seconds for ``steps`` bank steps of ``n`` tracks, reading the combined x and P each step."""
+    z = _measurements(n, steps)
+
+    def run() -> None:
+        bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+        for k in range(steps):
+            bank.step(z[:, k])
+            bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
+
+    MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=1).step(z[:1, 0])  # compile outside the timing
+    return _best_of(run)
+
+
+def time_filterpy(n: int, steps: int) -> float:
+    """Seconds for ``steps`` steps of a loop over ``n`` filterpy MMAEFilterBank objects."""
+    z = _measurements(n, steps)
+
+    def run() -> None:
+        banks = [MMAEFilterBank([_ModelKF(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
+                 for _ in range(n)]
+        for k in range(steps):
+            for i, bank in enumerate(banks):
+                bank.predict()
+                bank.update(z[i, k])
+
+    return _best_of(run)
+
+
+def phase_shares(n: int, steps: int) -> dict[str, float]:
+    """Share of a bank step spent in each kernel, from timing the kernels one by one."""
+    m = len(MODELS)
+    bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+    z = _measurements(n, 1)[:, 0]
+    s = bank.state
+    x, P = s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4)
+    params = np.ascontiguousarray(np.broadcast_to(np.stack([mm.params for mm in MODELS]),
+                                                  (n, m, 4))).reshape(-1, 4)
+    Qm = np.ascontiguousarray(np.broadcast_to(Q, (m, 4, 4)))
+    xp, Pp, xu, Pu = np.empty_like(x), np.empty_like(P), np.empty_like(x), np.empty_like(P)
+    ll, nis, log_w = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    xc, Pc = np.empty((n, 4)), np.empty((n, 4, 4))
+    phases = {
+        "predict": lambda: predict_kernel(x, P, params, Qm, DT, xp, Pp),
+        "update": lambda: update_kernel(xp, Pp, z, R[None], xu, Pu, ll.reshape(-1),
+                                        nis.reshape(-1)),
+        "weights": lambda: log_weights_kernel(s.log_w, ll, 0.0, log_w),
+        "combine": lambda: combine_kernel(np.exp(log_w), xu, Pu, xc, Pc),
+    }
+    seconds = {name: _best_of(lambda f=f: [f() for _ in range(steps)]) for name, f in
+               phases.items()}
+    total = time_bank(n, steps)
+    shares = {f"{name}_pct": 100.0 * t / total for name, t in seconds.items()}
+    shares["other_pct"] = 100.0 - sum(shares.values())
+    return shares
+
+
+def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
+                  out_dir: str | Path) -> pd.DataFrame:
+    """Measure both implementations at each size and write ``bank_throughput.csv``.
+
+    Args:
+        sizes: Numbers of tracks n.
+        steps: Steps per timed repeat.
+        filterpy_tracks: Largest number of tracks timed in the filterpy loop.
+        out_dir: Output folder.
+
+    Returns:
+        One row per size with both rates, their ratio and the bank's phase shares.
+    """
+    rows = []
+    for n in sizes:
+        ours = n * steps / time_bank(n, steps)
+        timed = min(n, filterpy_tracks)
+        reference = timed * steps / time_filterpy(timed, steps)
+        rows.append({"n_tracks": n, "models": len(MODELS), "steps": steps,
+                     "bank_vehicle_steps_per_s": ours,
+                     "filterpy_vehicle_steps_per_s": reference,
+                     "filterpy_tracks_timed": timed, "speedup": ours / reference,
+                     **phase_shares(n, steps)})
+    table = pd.DataFrame(rows)
+    write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
+    return table

@@ -1,0 +1,100 @@
+"""The ``behavior-id`` command line: run experiment files, the demo, and benchmarks.
+
+Errors in files or arguments print one line, ``behavior-id: error: ...``, and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from behavior_id.config_loading import ConfigError, load_toml
+
+DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml",)
+
+
+def _studies() -> dict:
+    from behavior_id.studies import paper_stage1
+
+    return {"paper_stage1": paper_stage1}
+
+
+def run_file(path: str | Path, out: str | Path | None, seeds: int | None,
+             progress: bool) -> Path:
+    """Run one experiment file; return the output folder."""
+    data = load_toml(path)
+    kind = data.get("study")
+    studies = _studies()
+    if kind not in studies:
+        raise ConfigError(f"{path}: study = {kind!r} is not a known study "
+                          f"(known: {', '.join(studies)})")
+    module = studies[kind]
+    study = module.load(path, data)
+    out_dir = Path(out) if out is not None else Path("results") / Path(path).stem
+    module.run(study, out_dir, seeds=seeds, progress=progress)
+    return out_dir
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser."""
+    p = argparse.ArgumentParser(prog="behavior-id", description=(
+        "Identify and predict the maneuvers of traffic participants with a bank of maneuver "
+        "filters (MMAE), and write tables and figures."))
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run an experiment file (experiments/*.toml)")
+    run.add_argument("file", type=Path)
+    run.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
+    run.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
+    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
+    demo.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
+    demo.add_argument("--no-progress", action="store_true")
+    bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop")
+    bench.add_argument("--sizes", type=_positive_int, nargs="+",
+                       default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
+    bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
+    bench.add_argument("--filterpy-tracks", type=_positive_int, default=100,
+                       help="tracks timed in the filterpy loop (its cost is linear in n)")
+    bench.add_argument("--out", type=Path, default=Path("results/benchmarks"))
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    args = parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            out = run_file(args.file, args.out, args.seeds, not args.no_progress)
+            print(f"wrote {out}/")
+        elif args.command == "demo":
+            for path in DEMO_EXPERIMENTS:
+                if not Path(path).is_file():
+                    raise ConfigError(f"{path}: no such file (run the demo from the "
+                                      "repository root)")
+                out = run_file(path, None, args.seeds, not args.no_progress)
+                print(f"wrote {out}/")
+        elif args.command == "benchmark":
+            from behavior_id.bank_benchmark import run_benchmark
+
+            table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, args.out)
+            print(table.to_string(index=False))
+    except ConfigError as error:
+        print(f"behavior-id: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

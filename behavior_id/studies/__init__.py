@@ -1,0 +1,1 @@
+"""Experiment studies: each reads an experiment file and writes tables and figures."""
