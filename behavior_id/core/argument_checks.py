@@ -97,25 +97,15 @@ def real_number(name: str, value: object) -> float:
 
 
 def positive_scalar(name: str, value: object) -> float:
-    """Check that ``value`` is a finite number greater than zero.
-
-    Args:
-        name: Argument name, used in the error message.
-        value: The value to check.
-
-    Returns:
-        The value as a float.
+    """Check that ``value`` is a finite real number greater than zero; see :func:`real_number`.
 
     Raises:
-        ValueError: If the value is not a finite positive number.
+        ValueError: If the value is not a finite number > 0.
     """
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be a positive number; got {value!r}") from error
-    if not np.isfinite(number) or number <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0; got {value!r}")
-    return number
+    if isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_) \
+            and np.isfinite(float(value)) and float(value) > 0.0:
+        return float(value)
+    raise ValueError(f"{name} must be a finite number > 0; got {value!r}")
 
 
 def covariance(name: str, array: np.ndarray, *, definite: bool = False) -> np.ndarray:

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from behavior_id.core import argument_checks as check
 from behavior_id.core.batching import broadcast_flat
 from behavior_id.core.motion_model import N_PARAMS, lateral_row, lateral_velocity_next
 
@@ -153,13 +154,17 @@ def predict(
 
     Returns:
         The predicted means ``(..., 4)`` and covariances ``(..., 4, 4)``.
+
+    Raises:
+        ValueError: If dt is not a finite number > 0, or a shape is wrong.
     """
     batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
                                "P": (np.asarray(P, float), (4, 4)),
                                "params": (np.asarray(params, float), (N_PARAMS,)),
                                "Q": (np.asarray(Q, float), (4, 4))})
     x_out, P_out = np.empty_like(f["x"]), np.empty_like(f["P"])
-    predict_kernel(f["x"], f["P"], f["params"], f["Q"], float(dt), x_out, P_out)
+    predict_kernel(f["x"], f["P"], f["params"], f["Q"], check.positive_scalar("dt", dt), x_out,
+                   P_out)
     return x_out.reshape((*batch, 4)), P_out.reshape((*batch, 4, 4))
 
 
@@ -182,7 +187,11 @@ def update(
     Returns:
         Posterior means, posterior covariances, log-likelihoods ``(...)`` and normalised
         innovations squared ``(...)``.
+
+    Raises:
+        ValueError: If R is not symmetric positive definite.
     """
+    R = check.covariance("R", np.asarray(R, dtype=np.float64), definite=True)
     batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
                                "P": (np.asarray(P, float), (4, 4)),
                                "z": (np.asarray(z, float), (2,)),

@@ -33,9 +33,12 @@ def log_weights_kernel(log_w, log_lik, floor, out):  # noqa: D417
     shrink = math.log1p(-m * floor)
     for t in range(n):
         top = -math.inf
+        missing = False
         for j in range(m):
-            top = max(top, log_w[t, j] + log_lik[t, j])  # max() propagates NaN
-        if top == -math.inf or math.isnan(top):
+            term = log_w[t, j] + log_lik[t, j]
+            missing |= math.isnan(term)  # numba's max() does not propagate NaN: test it
+            top = max(top, term)
+        if missing or top == -math.inf:
             for j in range(m):
                 out[t, j] = log_w[t, j]
             continue

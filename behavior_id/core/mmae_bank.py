@@ -91,14 +91,18 @@ class MMAEBank:
         R = check.covariance("R", check.float_array("R", R, [(2, 2)]), definite=True)
         x0 = check.finite("x0", check.float_array("x0", x0, [(4,), (-1, 4)]))
         P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (-1, 4, 4)]))
+        if n_tracks is not None and (isinstance(n_tracks, bool)
+                                     or not isinstance(n_tracks, int | np.integer)
+                                     or n_tracks < 1):
+            raise ValueError(f"n_tracks must be a positive integer; got {n_tracks!r}")
         sizes = {s for s in (x0.shape[0] if x0.ndim == 2 else None,
                              P0.shape[0] if P0.ndim == 3 else None, n_tracks) if s is not None}
         if len(sizes) > 1:
             raise ValueError(f"x0, P0 and n_tracks disagree on the number of tracks: "
                              f"x0 {x0.shape}, P0 {P0.shape}, n_tracks={n_tracks!r}")
-        n = sizes.pop() if sizes else 1
-        if not isinstance(n, int | np.integer) or n < 1:
-            raise ValueError(f"n_tracks must be a positive integer; got {n!r}")
+        n = int(sizes.pop()) if sizes else 1
+        if n < 1:
+            raise ValueError(f"x0 and P0 must hold at least one track; got x0 {x0.shape}")
 
         self.R = R
         self.Q = np.broadcast_to(Q, (m, 4, 4)).copy()
