@@ -46,8 +46,9 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):  # noqa: D417
         x_out, P_out: Outputs (N, 4), (N, 4, 4); must not alias the inputs.
     """
     n_q = Q.shape[0]
+    q = -1
     for i in range(x.shape[0]):
-        q = i % n_q
+        q = q + 1 if q + 1 < n_q else 0  # q = i % n_q, without an integer division
         mode, amp, length, start = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
         px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         a, b, c, d = lateral_row(mode, amp, length, start, px, vx, dt)  # last row of F
@@ -86,6 +87,9 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):  # noqa: D417
 def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):  # noqa: D417
     """Kalman update of ``N`` filters with a position measurement (Joseph form).
 
+    Written out in scalars, with ``P`` taken as symmetric (its upper triangle is read) and ``R``
+    symmetrised; scratch matrices on the heap made it about twice as slow.
+
     A measurement row containing NaN means no measurement: the prior passes through and
     ``log_lik`` and ``nis`` are NaN.
 
@@ -98,10 +102,12 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):  # noqa: D417
     n = x.shape[0]
     per_row = n // z.shape[0]
     n_r = R.shape[0]
-    K = np.empty((4, 2))
-    A = np.empty((4, 4))
+    k, q, in_row = 0, -1, -1
     for i in range(n):
-        k, q = i // per_row, i % n_r
+        q = q + 1 if q + 1 < n_r else 0  # q = i % n_r and k = i // per_row, without divisions
+        in_row += 1
+        if in_row == per_row:
+            k, in_row = k + 1, 0
         if math.isnan(z[k, 0]) or math.isnan(z[k, 1]):
             for r in range(4):
                 x_out[i, r] = x[i, r]
@@ -110,29 +116,60 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):  # noqa: D417
             log_lik[i] = math.nan
             nis[i] = math.nan
             continue
+        p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
+        p11, p12, p13 = P[i, 1, 1], P[i, 1, 2], P[i, 1, 3]
+        p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
+        r00, r01, r11 = R[q, 0, 0], 0.5 * (R[q, 0, 1] + R[q, 1, 0]), R[q, 1, 1]
         e0 = z[k, 0] - x[i, 0]  # innovation e = z - H x-
         e1 = z[k, 1] - x[i, 2]
-        s00 = P[i, 0, 0] + R[q, 0, 0]  # E = H P- H' + R
-        s01 = 0.5 * (P[i, 0, 2] + P[i, 2, 0] + R[q, 0, 1] + R[q, 1, 0])
-        s11 = P[i, 2, 2] + R[q, 1, 1]
+        s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
         det = s00 * s11 - s01 * s01
-        i00 = s11 / det  # E^-1, closed form for 2 x 2
-        i01 = -s01 / det
-        i11 = s00 / det
-        for r in range(4):  # K = P- H' E^-1
-            K[r, 0] = P[i, r, 0] * i00 + P[i, r, 2] * i01
-            K[r, 1] = P[i, r, 0] * i01 + P[i, r, 2] * i11
-            x_out[i, r] = x[i, r] + K[r, 0] * e0 + K[r, 1] * e1  # x+ = x- + K e
-        for r in range(4):  # A = (I - K H) P-
-            for s in range(4):
-                A[r, s] = P[i, r, s] - K[r, 0] * P[i, 0, s] - K[r, 1] * P[i, 2, s]
-        for r in range(4):  # P+ = (I - K H) P- (I - K H)' + K R K'
-            for s in range(r, 4):
-                v = A[r, s] - A[r, 0] * K[s, 0] - A[r, 2] * K[s, 1] \
-                    + K[r, 0] * (R[q, 0, 0] * K[s, 0] + R[q, 0, 1] * K[s, 1]) \
-                    + K[r, 1] * (R[q, 1, 0] * K[s, 0] + R[q, 1, 1] * K[s, 1])
-                P_out[i, r, s] = v
-                P_out[i, s, r] = v
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det  # E^-1, closed form for 2 x 2
+        # K = P- H' E^-1
+        k00 = p00 * i00 + p02 * i01
+        k01 = p00 * i01 + p02 * i11
+        k10 = p01 * i00 + p12 * i01
+        k11 = p01 * i01 + p12 * i11
+        k20 = p02 * i00 + p22 * i01
+        k21 = p02 * i01 + p22 * i11
+        k30 = p03 * i00 + p23 * i01
+        k31 = p03 * i01 + p23 * i11
+        # x+ = x- + K e
+        x_out[i, 0] = x[i, 0] + k00 * e0 + k01 * e1
+        x_out[i, 1] = x[i, 1] + k10 * e0 + k11 * e1
+        x_out[i, 2] = x[i, 2] + k20 * e0 + k21 * e1
+        x_out[i, 3] = x[i, 3] + k30 * e0 + k31 * e1
+        # G = (I - K H) P-; only the entries used below
+        g00 = p00 - k00 * p00 - k01 * p02
+        g01 = p01 - k00 * p01 - k01 * p12
+        g02 = p02 - k00 * p02 - k01 * p22
+        g03 = p03 - k00 * p03 - k01 * p23
+        g10 = p01 - k10 * p00 - k11 * p02
+        g11 = p11 - k10 * p01 - k11 * p12
+        g12 = p12 - k10 * p02 - k11 * p22
+        g13 = p13 - k10 * p03 - k11 * p23
+        g20 = p02 - k20 * p00 - k21 * p02
+        g22 = p22 - k20 * p02 - k21 * p22
+        g23 = p23 - k20 * p03 - k21 * p23
+        g30 = p03 - k30 * p00 - k31 * p02
+        g32 = p23 - k30 * p02 - k31 * p22
+        g33 = p33 - k30 * p03 - k31 * p23
+        # (K R)' rows: c_s = R k_s
+        c00, c01 = r00 * k00 + r01 * k01, r01 * k00 + r11 * k01
+        c10, c11 = r00 * k10 + r01 * k11, r01 * k10 + r11 * k11
+        c20, c21 = r00 * k20 + r01 * k21, r01 * k20 + r11 * k21
+        c30, c31 = r00 * k30 + r01 * k31, r01 * k30 + r11 * k31
+        # P+ = G (I - K H)' + K R K'  (Joseph form)
+        P_out[i, 0, 0] = g00 - g00 * k00 - g02 * k01 + k00 * c00 + k01 * c01
+        P_out[i, 0, 1] = P_out[i, 1, 0] = g01 - g00 * k10 - g02 * k11 + k00 * c10 + k01 * c11
+        P_out[i, 0, 2] = P_out[i, 2, 0] = g02 - g00 * k20 - g02 * k21 + k00 * c20 + k01 * c21
+        P_out[i, 0, 3] = P_out[i, 3, 0] = g03 - g00 * k30 - g02 * k31 + k00 * c30 + k01 * c31
+        P_out[i, 1, 1] = g11 - g10 * k10 - g12 * k11 + k10 * c10 + k11 * c11
+        P_out[i, 1, 2] = P_out[i, 2, 1] = g12 - g10 * k20 - g12 * k21 + k10 * c20 + k11 * c21
+        P_out[i, 1, 3] = P_out[i, 3, 1] = g13 - g10 * k30 - g12 * k31 + k10 * c30 + k11 * c31
+        P_out[i, 2, 2] = g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21
+        P_out[i, 2, 3] = P_out[i, 3, 2] = g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31
+        P_out[i, 3, 3] = g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31
         m = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
         nis[i] = m
         log_lik[i] = -0.5 * (m + math.log(det) + 2.0 * LOG_2PI)  # log N(e; 0, E)
