@@ -21,17 +21,25 @@ def _studies() -> dict:
     return {"paper_stage1": paper_stage1}
 
 
-def run_file(path: str | Path, out: str | Path | None, seeds: int | None,
-             progress: bool) -> Path:
-    """Run one experiment file; return the output folder."""
+def _load(path: str | Path) -> tuple[object, object]:
+    """Parse an experiment or scenario file: ``(module, config)``."""
     data = load_toml(path)
+    if "scenario" in data:
+        from behavior_id.studies import traffic
+
+        return traffic, traffic.load(path, data)
     kind = data.get("study")
     studies = _studies()
     if kind not in studies:
         raise ConfigError(f"{path}: study = {kind!r} is not a known study "
-                          f"(known: {', '.join(studies)})")
-    module = studies[kind]
-    study = module.load(path, data)
+                          f"(known: {', '.join(studies)}; a scenario file sets 'scenario')")
+    return studies[kind], studies[kind].load(path, data)
+
+
+def run_file(path: str | Path, out: str | Path | None, seeds: int | None,
+             progress: bool) -> Path:
+    """Run one experiment file; return the output folder."""
+    module, study = _load(path)
     out_dir = Path(out) if out is not None else Path("results") / Path(path).stem
     module.run(study, out_dir, seeds=seeds, progress=progress)
     return out_dir
@@ -61,6 +69,10 @@ def parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
     demo.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
     demo.add_argument("--no-progress", action="store_true")
+    cal = sub.add_parser("calibrate", help="measure a scenario's lane-change length L")
+    cal.add_argument("file", type=Path)
+    cal.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
+    cal.add_argument("--no-progress", action="store_true")
     bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop")
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
@@ -85,6 +97,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       "repository root)")
                 out = run_file(path, None, args.seeds, not args.no_progress)
                 print(f"wrote {out}/")
+        elif args.command == "calibrate":
+            from behavior_id.atomic_io import write_csv
+            from behavior_id.studies import traffic
+
+            module, scenario = _load(args.file)
+            if module is not traffic:
+                raise ConfigError(f"{args.file}: calibrate takes a scenario file")
+            out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+            table = traffic.calibrate(scenario, not args.no_progress)
+            write_csv(table, traffic.calibration_path(out))
+            print(table.to_string(index=False))
         elif args.command == "benchmark":
             from behavior_id.bank_benchmark import run_benchmark
 

@@ -234,7 +234,7 @@ def bad_q_eigenvalue() -> np.ndarray:
         ({"dt": float("nan")}, r"^dt must be"),
         ({"x0": np.zeros((3, 4)), "P0": np.stack([np.eye(4)] * 2)}, r"^x0, P0"),
         ({"x0": np.zeros((3, 4)), "n_tracks": 2}, r"^x0, P0 and n_tracks disagree"),
-        ({"n_tracks": 0}, r"^n_tracks must be"),
+        ({"n_tracks": -1}, r"^n_tracks must be"),
     ],
 )
 def test_bad_constructor_arguments(change, match):
@@ -323,5 +323,5 @@ def test_numpy_float32_weight_floor_is_accepted():
 
 def test_float_n_tracks_is_rejected_even_when_it_agrees_with_x0():
     args = good_arguments() | {"x0": np.zeros((3, 4)), "n_tracks": 3.0}
-    with pytest.raises(ValueError, match=r"n_tracks must be a positive integer; got 3\.0"):
+    with pytest.raises(ValueError, match=r"n_tracks must be a non-negative integer; got 3\.0"):
         MMAEBank(**args)

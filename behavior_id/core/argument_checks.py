@@ -131,7 +131,7 @@ def covariance(name: str, array: np.ndarray, *, definite: bool = False) -> np.nd
     if asymmetry > COVARIANCE_RTOL * scale:
         raise ValueError(f"{name} must be symmetric (max |A - A^T| = {asymmetry:.3g}); "
                          f"got {show(array)}")
-    smallest = float(np.min(np.linalg.eigvalsh(array)))
+    smallest = float(np.min(np.linalg.eigvalsh(array), initial=np.inf))
     if definite and smallest <= 0.0:
         raise ValueError(f"{name} must be positive definite (smallest eigenvalue "
                          f"{smallest:.3g}); got {show(array)}")

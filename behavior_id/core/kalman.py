@@ -32,7 +32,7 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 @njit(cache=True)
-def predict_kernel(x, P, p, Q, dt, x_out, P_out):  # noqa: D417
+def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     """EKF predict of ``N`` filters: ``x- = f(x)``, ``P- = F P F' + Q``, ``F = df/dx`` at x.
 
     ``F = [[1, T, 0, 0], [0, 1, 0, 0], [0, 0, 1, T], [a, b, c, d]]`` for every model of the family
@@ -84,7 +84,7 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):  # noqa: D417
 
 
 @njit(cache=True)
-def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):  # noqa: D417
+def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
     """Kalman update of ``N`` filters with a position measurement (Joseph form).
 
     Written out in scalars, with ``P`` taken as symmetric (its upper triangle is read) and ``R``

@@ -16,7 +16,7 @@ from behavior_id.core.batching import broadcast_flat
 
 
 @njit(cache=True)
-def log_weights_kernel(log_w, log_lik, floor, out):  # noqa: D417
+def log_weights_kernel(log_w, log_lik, floor, out):
     """Bayes update of ``n`` banks' log-weights (eqs 1-3), then the optional floor.
 
     ``out_j = log w_j + log p(z | j) - logsumexp_j(log w_j + log p(z | j))``; with ``floor > 0``
@@ -56,7 +56,7 @@ def log_weights_kernel(log_w, log_lik, floor, out):  # noqa: D417
 
 
 @njit(cache=True)
-def combine_kernel(w, x, P, x_out, P_out):  # noqa: D417
+def combine_kernel(w, x, P, x_out, P_out):
     """Mixture moments of ``n`` banks of ``M`` filters (eqs 4-5).
 
     Args:

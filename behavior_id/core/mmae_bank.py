@@ -57,7 +57,7 @@ class MMAEBank:
         x0: Initial state ``(4,)`` for every track or ``(n, 4)``, as ``(x, vx, y, vy)``.
         P0: Initial covariance ``(4, 4)`` or ``(n, 4, 4)``.
         weight_floor: Lower bound on every weight, ``0 <= floor < 1/M`` (0: classic MMAE).
-        n_tracks: Number of tracks when both ``x0`` and ``P0`` are given for a single track.
+        n_tracks: Number of tracks (0 or more) when ``x0`` and ``P0`` are given for one track.
 
     Raises:
         ValueError: On a wrong shape, a non-finite value, a non-symmetric or non-PSD covariance
@@ -93,21 +93,19 @@ class MMAEBank:
         P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (-1, 4, 4)]))
         if n_tracks is not None and (isinstance(n_tracks, bool)
                                      or not isinstance(n_tracks, int | np.integer)
-                                     or n_tracks < 1):
-            raise ValueError(f"n_tracks must be a positive integer; got {n_tracks!r}")
+                                     or n_tracks < 0):
+            raise ValueError(f"n_tracks must be a non-negative integer; got {n_tracks!r}")
         sizes = {s for s in (x0.shape[0] if x0.ndim == 2 else None,
                              P0.shape[0] if P0.ndim == 3 else None, n_tracks) if s is not None}
         if len(sizes) > 1:
             raise ValueError(f"x0, P0 and n_tracks disagree on the number of tracks: "
                              f"x0 {x0.shape}, P0 {P0.shape}, n_tracks={n_tracks!r}")
         n = int(sizes.pop()) if sizes else 1
-        if n < 1:
-            raise ValueError(f"x0 and P0 must hold at least one track; got x0 {x0.shape}")
 
         self.R = R
         self.Q = np.broadcast_to(Q, (m, 4, 4)).copy()
-        params = np.stack([model.params for model in models])
-        self._params = np.ascontiguousarray(np.broadcast_to(params, (n, m, N_PARAMS)))
+        self._base_params = np.stack([model.params for model in models])
+        self._params = np.ascontiguousarray(np.broadcast_to(self._base_params, (n, m, N_PARAMS)))
         self.state = BankState(
             x=np.ascontiguousarray(np.broadcast_to(x0[..., None, :] if x0.ndim == 2 else x0,
                                                    (n, m, 4))),
@@ -115,12 +113,8 @@ class MMAEBank:
                                                    (n, m, 4, 4))),
             log_w=np.full((n, m), -np.log(m)),
         )
-        self._log_lik = np.full((n, m), np.nan)
-        self._nis = np.full((n, m), np.nan)
-        self._x_mix, self._P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
-        self._prior = (np.empty((n * m, 4)), np.empty((n * m, 4, 4)))
-        combine_kernel(np.exp(self.state.log_w), self.state.x.reshape(-1, 4),
-                       self.state.P.reshape(-1, 4, 4), self._x_mix, self._P_mix)
+        self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
+        self._after_track_change(np.zeros(n, dtype=bool))
 
     # -- stepping -------------------------------------------------------------------------------
 
@@ -143,11 +137,14 @@ class MMAEBank:
             bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
             raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
                              f"got {check.show(z[bad])}")
+        if n == 0:
+            return
         s = self.state
         x_prior, P_prior = self._prior  # internal scratch, never exposed
         predict_kernel(s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4),
                        self._params.reshape(-1, N_PARAMS), self.Q, self.dt, x_prior, P_prior)
-        new = BankState(x=np.empty_like(s.x), P=np.empty_like(s.P), log_w=np.empty_like(s.log_w))
+        # C-contiguous outputs: the kernels write through reshape views, which must not copy
+        new = BankState(x=np.empty(s.x.shape), P=np.empty(s.P.shape), log_w=np.empty((n, m)))
         log_lik, nis = np.empty((n, m)), np.empty((n, m))
         update_kernel(x_prior, P_prior, z, self.R[None], new.x.reshape(-1, 4),
                       new.P.reshape(-1, 4, 4), log_lik.reshape(-1), nis.reshape(-1))
@@ -158,6 +155,108 @@ class MMAEBank:
         self.state = new
         self._log_lik, self._nis = log_lik, nis
         self._x_mix, self._P_mix = x_mix, P_mix
+
+    # -- tracks and anchors ---------------------------------------------------------------------
+
+    def add_tracks(self, x0: np.ndarray, P0: np.ndarray) -> None:
+        """Append tracks with uniform weights and the models' own parameters.
+
+        Args:
+            x0: Initial states ``(k, 4)``.
+            P0: Initial covariance ``(4, 4)`` for all, or ``(k, 4, 4)``.
+
+        Raises:
+            ValueError: On a wrong shape, a non-finite state or an invalid covariance.
+        """
+        x0 = check.finite("x0", check.float_array("x0", x0, [(-1, 4)]))
+        k, m = x0.shape[0], self.n_models
+        P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (k, 4, 4)]))
+        s = self.state
+        self.state = BankState(
+            x=np.ascontiguousarray(np.concatenate(
+                [s.x, np.broadcast_to(x0[:, None, :], (k, m, 4))])),
+            P=np.ascontiguousarray(np.concatenate(
+                [s.P, np.broadcast_to(P0 if P0.ndim == 2 else P0[:, None], (k, m, 4, 4))])),
+            log_w=np.ascontiguousarray(np.concatenate([s.log_w, np.full((k, m), -np.log(m))])))
+        self._params = np.ascontiguousarray(np.concatenate(
+            [self._params, np.broadcast_to(self._base_params, (k, m, N_PARAMS))]))
+        self._after_track_change(np.concatenate([np.ones(self.n_tracks - k, bool),
+                                                 np.zeros(k, bool)]))
+
+    def keep_tracks(self, keep: np.ndarray) -> None:
+        """Keep only the tracks where ``keep`` is true (in their order).
+
+        Args:
+            keep: Boolean mask ``(n,)``.
+
+        Raises:
+            ValueError: If the mask has the wrong shape or type.
+        """
+        keep = np.asarray(keep)
+        if keep.shape != (self.n_tracks,) or keep.dtype != bool:
+            raise ValueError(f"keep must be a boolean mask of shape ({self.n_tracks},); "
+                             f"got {keep.dtype} {keep.shape}")
+        s = self.state
+        self.state = BankState(x=np.ascontiguousarray(s.x[keep]),
+                               P=np.ascontiguousarray(s.P[keep]),
+                               log_w=np.ascontiguousarray(s.log_w[keep]))
+        self._params = np.ascontiguousarray(self._params[keep])
+        self._log_lik, self._nis = self._log_lik[keep], self._nis[keep]
+        self._x_mix, self._P_mix = self._x_mix[keep], self._P_mix[keep]
+        self._prior = (np.empty((self.n_tracks * self.n_models, 4)),
+                       np.empty((self.n_tracks * self.n_models, 4, 4)))
+
+    def _after_track_change(self, old: np.ndarray) -> None:
+        """Resize per-track buffers after tracks were appended (``old`` marks the old ones)."""
+        n, m = self.n_tracks, self.n_models
+        log_lik, nis = np.full((n, m), np.nan), np.full((n, m), np.nan)
+        log_lik[old], nis[old] = self._log_lik, self._nis
+        self._log_lik, self._nis = log_lik, nis
+        self._x_mix, self._P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        combine_kernel(np.exp(self.state.log_w), self.state.x.reshape(-1, 4),
+                       self.state.P.reshape(-1, 4, 4), self._x_mix, self._P_mix)
+        self._prior = (np.empty((n * m, 4)), np.empty((n * m, 4, 4)))
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Per-track, per-model maneuver start ``(n, M)`` [m] (unused by constant velocity)."""
+        return _readonly(self._params[:, :, 3])
+
+    def set_starts(self, starts: np.ndarray) -> None:
+        """Re-anchor the maneuvers: set each track's and model's start position.
+
+        Args:
+            starts: Start positions ``(n, M)`` [m] along the lane.
+
+        Raises:
+            ValueError: If the shape is wrong or a value is not finite.
+        """
+        starts = check.finite("starts", check.float_array(
+            "starts", starts, [(self.n_tracks, self.n_models)]))
+        self._params = self._params.copy()
+        self._params[:, :, 3] = starts
+
+    def set_log_weights(self, log_w: np.ndarray) -> None:
+        """Replace the model log-weights, e.g. after a maneuver hands its weight to another.
+
+        Args:
+            log_w: Log-weights ``(n, M)`` whose weights sum to one per track.
+
+        Raises:
+            ValueError: If the shape is wrong, a value is NaN or a row does not sum to one.
+        """
+        log_w = check.float_array("log_w", log_w, [(self.n_tracks, self.n_models)])
+        total = np.exp(log_w).sum(axis=1)
+        if np.isnan(log_w).any() or not np.allclose(total, 1.0, rtol=0, atol=1e-9):
+            raise ValueError(f"log_w rows must be log-weights summing to one; got sums "
+                             f"{check.show(total)}")
+        self.state = BankState(x=self.state.x, P=self.state.P, log_w=log_w.copy())
+        self._after_track_change(np.ones(self.n_tracks, dtype=bool))
+
+    @property
+    def model_params(self) -> np.ndarray:
+        """Packed model parameters per track and model ``(n, M, 4)``."""
+        return _readonly(self._params)
 
     # -- reading --------------------------------------------------------------------------------
 

@@ -1,0 +1,71 @@
+"""highway-env positions in the ISO 8855 road frame, continuous per vehicle.
+
+The road frame of a road segment (a highway-env edge) is that of its lane 0: ``x`` [m] along
+the lane, ``y`` [m] its lateral offset **to the left**. highway-env's lateral axis points to the
+right (its world y points down the screen), so ``y = -lateral``; this module is the only place
+where that conversion is made.
+
+When a vehicle moves onto another segment, both frames are evaluated at its position and the
+difference is added to its later coordinates, so each vehicle's track stays continuous (a merge
+lane, for example, keeps lane centres at integer multiples of the lane width in its frame).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+Edge = tuple[str, str]
+
+
+class RoadFrame:
+    """Per-vehicle road-frame coordinates on one highway-env road network.
+
+    Args:
+        network: The ``RoadNetwork`` of the environment's road.
+    """
+
+    def __init__(self, network: Any) -> None:
+        self.network = network
+        self._frames: dict[int, tuple[Edge, float, float]] = {}
+
+    def local(self, edge: Edge, position: np.ndarray) -> tuple[float, float]:
+        """Coordinates ``(x, y)`` [m] of a world position in the frame of ``edge``'s lane 0."""
+        s, lateral = self.network.get_lane((edge[0], edge[1], 0)).local_coordinates(position)
+        return float(s), -float(lateral)  # highway-env's lateral axis points right; ISO y left
+
+    def coordinates(self, vehicle_id: int, vehicle: Any) -> tuple[float, float]:
+        """Road-frame position of a vehicle, continuous across segments for that id."""
+        edge = vehicle.lane_index[:2]
+        s, y = self.local(edge, vehicle.position)
+        previous = self._frames.get(vehicle_id)
+        if previous is None:
+            dx = dy = 0.0
+        elif previous[0] != edge:
+            s_old, y_old = self.local(previous[0], vehicle.position)
+            dx, dy = s_old + previous[1] - s, y_old + previous[2] - y
+        else:
+            dx, dy = previous[1], previous[2]
+        self._frames[vehicle_id] = (edge, dx, dy)
+        return s + dx, y + dy
+
+
+def lane_truth(network: Any, vehicle: Any) -> tuple[int, int, int, float]:
+    """A vehicle's lane truth: ``(lane, target, side, target_offset)``.
+
+    ``side`` is +1 when the target lane lies to the left (ISO +y), -1 to the right, 0 when the
+    target is the current lane or on another segment; ``target_offset`` is the vehicle's lateral
+    offset from the target lane's centre [m], positive to the left.
+    """
+    lane_index, target_index = vehicle.lane_index, vehicle.target_lane_index
+    target_lane = network.get_lane(target_index)
+    lateral_target = float(target_lane.local_coordinates(vehicle.position)[1])
+    side = 0
+    if target_index[:2] == lane_index[:2] and target_index[2] != lane_index[2]:
+        lateral_current = float(network.get_lane(lane_index).local_coordinates(
+            vehicle.position)[1])
+        # the vehicle sits right of a target on its left, so its lateral (pointing right)
+        # from the target's centre exceeds the one from its own lane's centre
+        side = 1 if lateral_target - lateral_current > 0 else -1
+    return int(lane_index[2]), int(target_index[2]), side, -lateral_target

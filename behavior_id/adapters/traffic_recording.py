@@ -1,0 +1,159 @@
+"""Observation of highway-env traffic: stable ids, road-frame positions and lane truth.
+
+:func:`observe` reads every vehicle within the sensor range of the ego vehicle once per step; it
+is shared by the gymnasium observer (online) and :func:`record_episode` (offline, so that one
+simulated episode can feed banks at every noise level and setting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import highway_env  # noqa: F401 - registers the highway-env environments
+import numpy as np
+from highway_env.vehicle.behavior import IDMVehicle
+
+from behavior_id.adapters.road_frame import RoadFrame, lane_truth
+
+TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed")
+
+
+class VehicleIds:
+    """Stable vehicle ids within an episode: 0, 1, ... in order of first sight."""
+
+    def __init__(self) -> None:
+        self._ids: dict[int, tuple[Any, int]] = {}
+
+    def of(self, vehicle: Any) -> int:
+        """The id of ``vehicle``, assigned on first sight."""
+        entry = self._ids.get(id(vehicle))
+        if entry is None or entry[0] is not vehicle:
+            entry = (vehicle, len(self._ids))
+            self._ids[id(vehicle)] = entry
+        return entry[1]
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The vehicles in range at one step (ego excluded).
+
+    Attributes:
+        ids: Stable ids ``(k,)``.
+        xy: True road-frame positions ``(k, 2)`` [m], y to the left.
+        truth: Lane truth per vehicle, arrays ``(k,)`` keyed by :data:`TRUTH_FIELDS`.
+        world_xy: highway-env world positions ``(k, 2)`` [m] (its y points right).
+    """
+
+    ids: np.ndarray
+    xy: np.ndarray
+    truth: dict[str, np.ndarray]
+    world_xy: np.ndarray
+
+
+def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) -> Snapshot:
+    """Read every vehicle within ``sensor_range`` [m] of the ego vehicle.
+
+    Args:
+        env: The unwrapped highway-env environment.
+        frame: The road frame of its road.
+        ids: The episode's vehicle ids.
+        sensor_range: Sensor range [m], Euclidean, around the ego vehicle.
+
+    Returns:
+        The snapshot, vehicles in id order.
+    """
+    ego = env.vehicle
+    rows = []
+    for vehicle in env.road.vehicles:  # gathers positions only; filtering is batched later
+        if vehicle is ego or np.linalg.norm(vehicle.position - ego.position) > sensor_range:
+            continue
+        vid = ids.of(vehicle)
+        rows.append((vid, *frame.coordinates(vid, vehicle),
+                     *lane_truth(env.road.network, vehicle), float(vehicle.speed),
+                     *vehicle.position))
+    rows.sort(key=lambda row: row[0])
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), 10)
+    truth = {name: table[:, 3 + i] for i, name in enumerate(TRUTH_FIELDS)}
+    for name in ("lane", "target", "side"):
+        truth[name] = truth[name].astype(np.int64)
+    return Snapshot(ids=table[:, 0].astype(np.int64), xy=table[:, 1:3], truth=truth,
+                    world_xy=table[:, 8:10])
+
+
+def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None
+             ) -> gym.Env:
+    """Create a highway-env environment, rejecting ``config`` keys it does not know.
+
+    Args:
+        env_id: Environment id, e.g. ``highway-v0``.
+        config: User configuration; every key must be one of the environment's.
+        settings: The testbed's own settings (frequencies, vehicle class, duration), applied
+            where the environment has such a key.
+
+    Raises:
+        ValueError: On an unknown environment id or config key.
+    """
+    if env_id not in gym.registry:
+        raise ValueError(f"env = {env_id!r} is not a registered environment")
+    env = gym.make(env_id)
+    known = type(env.unwrapped).default_config()
+    unknown = sorted(set(config) - set(known))
+    if unknown:
+        env.close()
+        raise ValueError(f"env_config: unknown highway-env key {unknown[0]!r} for {env_id} "
+                         f"(known: {', '.join(sorted(known))})")
+    env.unwrapped.configure({**config, **{k: v for k, v in (settings or {}).items()
+                                         if k in known}})
+    return env
+
+
+def _ego_drives_itself(env: Any) -> None:
+    """Replace the ego by an IDM/MOBIL copy of itself, so the sensor car drives like traffic."""
+    ego = env.vehicle
+    driver = IDMVehicle.create_from(ego)
+    driver.route = getattr(ego, "route", None) or driver.route
+    env.road.vehicles[env.road.vehicles.index(ego)] = driver
+    env.controlled_vehicles = [driver]
+
+
+def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
+                   ) -> dict[str, np.ndarray]:
+    """Run one episode and record what the ego's sensor sees.
+
+    The ego is only the sensor's carrier here: it drives itself with highway-env's IDM/MOBIL
+    model like the other vehicles (an ego that only keeps its lane is hit by merging and
+    cutting-in traffic within seconds, which ends the episode).
+
+    Args:
+        env: A highway-env environment (from :func:`make_env`).
+        seed: Reset seed.
+        steps: Steps to record after the reset (fewer if the episode ends).
+        sensor_range: Sensor range [m].
+
+    Returns:
+        Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y`` and the
+        :data:`TRUTH_FIELDS`, one row per step and vehicle in range.
+    """
+    env.reset(seed=seed)
+    unwrapped = env.unwrapped
+    _ego_drives_itself(unwrapped)
+    frame, ids = RoadFrame(unwrapped.road.network), VehicleIds()
+    for vehicle in unwrapped.road.vehicles:
+        ids.of(vehicle)
+    snapshots = [observe(unwrapped, frame, ids, sensor_range)]
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(None)  # the ego acts on its own
+        snapshots.append(observe(unwrapped, frame, ids, sensor_range))
+        if terminated or truncated:
+            break
+    out = {"step": np.concatenate([np.full(len(s.ids), k) for k, s in enumerate(snapshots)]),
+           "vehicle": np.concatenate([s.ids for s in snapshots]),
+           "x": np.concatenate([s.xy[:, 0] for s in snapshots]),
+           "y": np.concatenate([s.xy[:, 1] for s in snapshots]),
+           "world_x": np.concatenate([s.world_xy[:, 0] for s in snapshots]),
+           "world_y": np.concatenate([s.world_xy[:, 1] for s in snapshots])}
+    for name in TRUTH_FIELDS:
+        out[name] = np.concatenate([s.truth[name] for s in snapshots])
+    return out

@@ -1,0 +1,77 @@
+"""A bank whose tracks are keyed by stable vehicle ids: born on first sight, dropped when gone."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from behavior_id.core.lane_anchoring import LaneAnchoring
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.motion_model import MotionModel
+
+
+class TrackedBank:
+    """One :class:`MMAEBank` row per tracked vehicle.
+
+    Each :meth:`update` receives the ids in view and their measurements: tracks of ids no longer
+    in view are dropped, new ids get a track initialised at their first measurement, and then
+    every track is stepped at once. With ``anchoring``, the lane-change hypotheses are re-anchored
+    after each step (:mod:`.lane_anchoring`); without it they stay anchored at the track's birth,
+    as in the paper.
+
+    Args:
+        models: The motion models.
+        dt: Sampling time [s].
+        Q: Process noise ``(4, 4)`` or ``(M, 4, 4)``.
+        R: Measurement noise ``(2, 2)``.
+        P0: Initial covariance of a new track ``(4, 4)``.
+        initial_speed: Prior longitudinal speed of a new track [m/s] (``P0`` sets its spread).
+        weight_floor: The bank's weight floor.
+        anchoring: Re-anchoring rules, or ``None`` for anchors fixed at track birth.
+    """
+
+    def __init__(self, models: Sequence[MotionModel], dt: float, Q: np.ndarray, R: np.ndarray,
+                 P0: np.ndarray, initial_speed: float, *, weight_floor: float = 0.0,
+                 anchoring: LaneAnchoring | None = None) -> None:
+        self.bank = MMAEBank(models, dt, Q, R, np.empty((0, 4)), P0, weight_floor=weight_floor,
+                             n_tracks=0)
+        self.P0 = np.asarray(P0, dtype=np.float64)
+        self.initial_speed = float(initial_speed)
+        self.anchoring = anchoring
+        self.ids = np.empty(0, dtype=np.int64)
+
+    def update(self, ids: np.ndarray, z: np.ndarray) -> None:
+        """Advance every track by one step.
+
+        Args:
+            ids: Stable ids ``(k,)`` of the vehicles in view, unique.
+            z: Their measured positions ``(k, 2)``; NaN rows are missing measurements.
+
+        Raises:
+            ValueError: If ids repeat or shapes disagree.
+        """
+        ids = np.asarray(ids, dtype=np.int64)
+        z = np.asarray(z, dtype=np.float64)
+        if z.shape != (len(ids), 2) or len(np.unique(ids)) != len(ids):
+            raise ValueError(f"ids must be unique and z of shape ({len(ids)}, 2); "
+                             f"got ids {ids.tolist()} and z {z.shape}")
+        keep = np.isin(self.ids, ids)
+        if not keep.all():
+            self.bank.keep_tracks(keep)
+            self.ids = self.ids[keep]
+        # new ids need a first measurement to be born; until then they are not tracked
+        new = ~np.isin(ids, self.ids) & ~np.isnan(z).any(axis=1)
+        row = {vid: i for i, vid in enumerate(ids.tolist())}
+        if self.ids.size:
+            self.bank.step(z[[row[vid] for vid in self.ids.tolist()]])
+        if new.any():
+            x0 = np.zeros((int(new.sum()), 4))
+            x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], self.initial_speed, z[new, 1]
+            self.bank.add_tracks(x0, self.P0)
+            starts = self.bank.starts.copy()
+            starts[-len(x0):] = x0[:, :1]  # a new track's maneuvers are anchored at its birth
+            self.bank.set_starts(starts)
+            self.ids = np.concatenate([self.ids, ids[new]])
+        if self.anchoring is not None:
+            self.anchoring.apply(self.bank)

@@ -1,0 +1,174 @@
+"""The highway-env adapter, the observer wrapper and the traffic runner, on real traffic."""
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+
+from behavior_id.adapters.highway_observer import TRACK_COLUMNS, ManeuverObserver
+from behavior_id.adapters.traffic_recording import make_env, record_episode
+from behavior_id.adapters.vehicle_classes import lane_change_vehicle
+from behavior_id.cli import main
+from behavior_id.config_loading import load_toml
+from behavior_id.core.measurement_noise import NoiseModel
+from behavior_id.studies import traffic
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = {"simulation_frequency": 10, "policy_frequency": 10}
+
+
+@pytest.fixture(scope="module")
+def highway_rows() -> pd.DataFrame:
+    env = make_env("highway-v0", {"lanes_count": 4, "vehicles_count": 30},
+                   {**FAST, "other_vehicles_type": lane_change_vehicle(0.6, 0.2)})
+    return pd.DataFrame(record_episode(env, 1, 250, 200.0))
+
+
+def test_road_frame_is_iso_8855(highway_rows):
+    """highway-env's lane k lies at world y = 4k (y right); in the road frame it is y = -4k."""
+    rows = highway_rows
+    centred = rows[(rows["side"] == 0) & (rows["target_offset"].abs() < 0.05)]
+    np.testing.assert_allclose(centred["y"], -4.0 * centred["lane"], atol=0.06)
+    np.testing.assert_allclose(centred["y"], -centred["world_y"], atol=1e-9)
+
+
+def test_right_lane_change_moves_towards_minus_y(highway_rows):
+    rows = highway_rows.sort_values(["vehicle", "step"])
+    events = traffic.events_of(rows, 4.0, 0)
+    done = events[~events["aborted"]]
+    assert len(done) >= 2 and set(done["direction"]) <= {-1, 1}
+    indexed = rows.set_index(["vehicle", "step"])
+    for event in done.itertuples():
+        dy = indexed.loc[(event.vehicle, event.end), "y"] - indexed.loc[(event.vehicle,
+                                                                           event.onset), "y"]
+        assert np.sign(dy) == event.direction  # right (-1) moves towards -y
+        lanes = (indexed.loc[(event.vehicle, event.end), "lane"],
+                 indexed.loc[(event.vehicle, event.onset), "lane"])
+        assert (lanes[0] - lanes[1]) == -event.direction  # highway-env indices grow rightwards
+
+
+def test_slow_lane_change_class_lasts_longer():
+    rows = {}
+    for name, taus in {"fast": (0.6, 0.2), "slow": (3.0, 1.0)}.items():
+        env = make_env("highway-v0", {"vehicles_count": 40},
+                       {**FAST, "other_vehicles_type": lane_change_vehicle(*taus)})
+        recorded = pd.DataFrame(record_episode(env, 0, 300, 300.0))
+        events = traffic.events_of(recorded.sort_values(["vehicle", "step"]), 4.0, 0)
+        done = events[~events["aborted"]]
+        rows[name] = np.median(done["end"] - done["onset"]) / 10
+    assert rows["fast"] < 2.0 < 4.0 < rows["slow"]
+
+
+def test_unknown_env_config_key_is_rejected():
+    with pytest.raises(ValueError, match="unknown highway-env key 'lanes_cont'"):
+        make_env("highway-v0", {"lanes_cont": 3})
+    with pytest.raises(ValueError, match="'highway-v9' is not a registered environment"):
+        make_env("highway-v9", {})
+
+
+@pytest.mark.parametrize("env_id", ["highway-v0", "merge-v0"])
+def test_observer_tracks_vehicles_and_is_deterministic(env_id):
+    def run(noise):
+        env = ManeuverObserver(gym.make(env_id, config=FAST), noise=NoiseModel(noise))
+        _, info = env.reset(seed=4)
+        tables, positions = [info["tracks"]], []
+        for _ in range(20):
+            _, _, term, trunc, info = env.step(1)
+            tables.append(info["tracks"])
+            positions.append(np.array([v.position for v in env.unwrapped.road.vehicles]))
+            if term or trunc:
+                break
+        return tables, positions
+
+    first, traffic_a = run(0.05)
+    again, _ = run(0.05)
+    _, traffic_b = run(0.5)
+    assert list(first[-1].columns) == TRACK_COLUMNS and len(first[-1]) > 0
+    for a, b in zip(first, again, strict=True):
+        pd.testing.assert_frame_equal(a, b)
+    # the noise has its own generator: the traffic is the same at every noise level
+    for a, b in zip(traffic_a, traffic_b, strict=True):
+        np.testing.assert_array_equal(a, b)
+    weights = first[-1][["p_straight", "p_left", "p_right"]].to_numpy()
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"sensor_range": -5.0}, "sensor_range must be a finite number > 0; got -5.0"),
+    ({"length": 0.0}, "length must be a finite number > 0; got 0.0"),
+    ({"noise": 0.05}, "noise must be a NoiseModel; got 0.05"),
+])
+def test_observer_rejects_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ManeuverObserver(gym.make("highway-v0"), **kwargs)
+
+
+def test_observer_rejects_non_highway_env():
+    with pytest.raises(ValueError, match="env must be a highway-env environment"):
+        ManeuverObserver(gym.make("CartPole-v1"))
+
+
+SMALL = """
+scenario = "tiny"
+env = "highway-v0"
+seeds = 1
+duration = 8.0
+calibration_seeds = 1
+[env_config]
+vehicles_count = 20
+[[lane_change]]
+name = "fast"
+tau_lateral = 0.6
+tau_heading = 0.2
+[[noise]]
+name = "white_5cm"
+white_std = 0.05
+[[noise]]
+name = "white_20cm"
+white_std = 0.2
+[bank]
+length = 25.0
+"""
+
+
+def test_runner_writes_tables_deterministically(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(SMALL)
+    for out in ("a", "b"):
+        assert main(["run", str(path), "--out", str(tmp_path / out), "--no-progress"]) == 0
+    for name in ("events.csv", "summary.csv", "tracks.csv", "confusion.csv"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    summary = pd.read_csv(tmp_path / "a" / "summary.csv")
+    assert set(summary["variant"]) == {"paper", "floor", "reanchored"}
+    assert set(summary["noise"]) == {"white_5cm", "white_20cm"}
+    tracks = pd.read_csv(tmp_path / "a" / "tracks.csv")
+    assert {"vehicle_id", "p_left", "true_state"} <= set(tracks.columns)
+    events = pd.read_csv(tmp_path / "a" / "events.csv")
+    required = {"scenario", "seed", "vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s",
+                "detected_s", "latency_s", "before_crossing", "predicted"}
+    assert required <= set(events.columns)
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (("vehicles_count = 20", "vehicles_cont = 20"), "unknown highway-env key 'vehicles_cont'"),
+    (("seeds = 1", "sedes = 1"), "unknown key 'sedes'"),
+    (("white_std = 0.2", "white_std = -0.2"), "white_std must be >= 0"),
+    (("length = 25.0", "length = 25.0\nvariants = ['magic']"), "unknown variant 'magic'"),
+    (("tau_heading = 0.2", "tau_heading = 0.0"), "tau_heading must be > 0"),
+])
+def test_bad_scenario_file_gives_one_line_error(tmp_path, capsys, edit, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(SMALL.replace(*edit))
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1
+
+
+def test_shipped_scenarios_load():
+    for name in ("highway", "highway_dense", "merge"):
+        path = ROOT / "scenarios" / f"{name}.toml"
+        scenario = traffic.load(path, load_toml(path))
+        assert {s.name for s in scenario.lane_change} == {"fast", "realistic"}
+        assert scenario.noise[0].white_std == 0.05
