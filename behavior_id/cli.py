@@ -79,6 +79,9 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
     bench.add_argument("--filterpy-tracks", type=_positive_int, default=100,
                        help="tracks timed in the filterpy loop (its cost is linear in n)")
+    bench.add_argument("--observer-vehicles", type=_positive_int, nargs="+", default=[50],
+                       help="vehicle counts for the observer overhead on highway-v0")
+    bench.add_argument("--observer-steps", type=_positive_int, default=100)
     bench.add_argument("--out", type=Path, default=Path("results/benchmarks"))
     return p
 
@@ -110,8 +113,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(table.to_string(index=False))
         elif args.command == "benchmark":
             from behavior_id.bank_benchmark import run_benchmark
+            from behavior_id.observer_benchmark import run_observer_benchmark
 
             table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, args.out)
+            print(table.to_string(index=False))
+            table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, args.out)
             print(table.to_string(index=False))
     except ConfigError as error:
         print(f"behavior-id: error: {error}", file=sys.stderr)

@@ -67,7 +67,7 @@ class ManeuverBankConfig:
     """
 
     variants: tuple[str, ...] = VARIANTS
-    Q_straight: float | tuple[float, ...] = (1e-3, 0.1, 1e-5, 1e-5)
+    Q_straight: float | tuple[float, ...] = (1e-3, 0.1, 1e-5, 1e-4)
     Q_lane_change: float | tuple[float, ...] = (1e-3, 0.1, 1e-3, 0.1)
     P0: float | tuple[float, ...] = (0.01, 25.0, 0.01, 0.25)
     R: float | None = None
