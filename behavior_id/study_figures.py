@@ -90,3 +90,65 @@ def plot_summary(summary: pd.DataFrame, path: str | Path, title: str) -> Path:
     out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
     plt.close(fig)
     return out
+
+
+def plot_traffic(out_dir: str | Path, title: str) -> list[Path]:
+    """Figures of a traffic run, from its CSV files.
+
+    ``lane_change_weights.png``: the weights of one tracked vehicle around its first completed
+    lane change in ``tracks.csv``, with the true onset, boundary crossing and end marked.
+    ``variants.png``: share identified before the crossing, median latency and false alarms of
+    each bank variant, per lane-change setting and noise level.
+
+    Returns:
+        The paths written.
+    """
+    out = Path(out_dir)
+    written = []
+    summary = pd.read_csv(out / "summary.csv")
+    events = pd.read_csv(out / "events.csv")
+    tracks_path = out / "tracks.csv"
+    if tracks_path.is_file():
+        tracks = pd.read_csv(tracks_path)
+        first = tracks.iloc[0]
+        done = events[(events["variant"] == "reanchored") & (events["seed"] == first["seed"])
+                      & (events["setting"] == first["setting"])
+                      & (events["noise"] == first["noise"])
+                      & events["crossing_s"].notna()]
+        if len(done):
+            event = done.sort_values("tracked_s", ascending=False).iloc[0]
+            rows = tracks[(tracks["vehicle_id"] == event["vehicle_id"])
+                          & (tracks["setting"] == first["setting"])
+                          & (tracks["noise"] == first["noise"])
+                          & (tracks["t_s"].between(event["onset_s"] - 4, event["end_s"] + 4))]
+            weights = rows[["p_straight", "p_left", "p_right"]].to_numpy()[None]
+            written.append(plot_weights(
+                rows["t_s"].to_numpy(), weights, ["straight", "left", "right"],
+                f"{title}: vehicle {int(event['vehicle_id'])}, {event['maneuver']} lane change "
+                f"({first['setting']}, {first['noise']}, seed {int(first['seed'])})",
+                out / "lane_change_weights.png",
+                marks={"onset": event["onset_s"], "crossing": event["crossing_s"],
+                       "end": event["end_s"], "detected": event["detected_s"]}))
+    rows = summary[summary["maneuver"] == "all"]
+    cells = list(dict.fromkeys(zip(rows["setting"], rows["noise"], strict=True)))
+    variants = list(dict.fromkeys(rows["variant"]))
+    fig, axes = plt.subplots(3, 1, figsize=(9.0, 7.5), sharex=True, layout="constrained")
+    x = np.arange(len(cells))
+    width = 0.8 / len(variants)
+    for k, variant in enumerate(variants):
+        sel = rows[rows["variant"] == variant].set_index(["setting", "noise"]).reindex(cells)
+        offset = x + (k - (len(variants) - 1) / 2) * width
+        for ax, column in zip(axes, ("before_crossing_pct", "median_latency_s",
+                                     "false_alarms_per_vehicle_min"), strict=True):
+            ax.bar(offset, sel[column], width, label=variant)
+    for ax, label in zip(axes, ("identified before\ncrossing [%]", "median latency [s]",
+                                "false alarms\n[per vehicle-min]"), strict=True):
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8, ncols=len(variants))
+    axes[0].set_title(title, fontsize=9)
+    axes[-1].set_xticks(x, [f"{s}\n{n}" for s, n in cells], fontsize=8)
+    written.append(write_with(out / "variants.png",
+                              lambda tmp: fig.savefig(tmp, format="png", dpi=120)))
+    plt.close(fig)
+    return written

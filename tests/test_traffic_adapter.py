@@ -140,6 +140,7 @@ def test_runner_writes_tables_deterministically(tmp_path):
         assert main(["run", str(path), "--out", str(tmp_path / out), "--no-progress"]) == 0
     for name in ("events.csv", "summary.csv", "tracks.csv", "confusion.csv"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (tmp_path / "a" / "variants.png").read_bytes()[:4] == b"\x89PNG"
     summary = pd.read_csv(tmp_path / "a" / "summary.csv")
     assert set(summary["variant"]) == {"paper", "floor", "reanchored"}
     assert set(summary["noise"]) == {"white_5cm", "white_20cm"}

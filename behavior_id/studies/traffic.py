@@ -32,6 +32,7 @@ from behavior_id.core.traffic_metrics import (
     false_alarms,
     model_of_direction,
 )
+from behavior_id.study_figures import plot_traffic
 
 MAIN_VARIANT = "reanchored"
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
@@ -380,7 +381,10 @@ def lengths(scenario: Scenario, out_dir: Path, progress: bool) -> dict[str, floa
 
 def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
         progress: bool = True) -> pd.DataFrame:
-    """Run the scenario; write ``events.csv``, ``summary.csv``, ``tracks.csv``, ``confusion.csv``.
+    """Run the scenario and write its tables and figures into ``out_dir``.
+
+    Tables: ``events.csv``, ``summary.csv``, ``tracks.csv``, ``confusion.csv``; figures:
+    ``lane_change_weights.png`` and ``variants.png``.
 
     Args:
         scenario: The scenario.
@@ -430,6 +434,8 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     write_csv(conf, out / "confusion.csv")
     if track_tables:
         write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")
+    plot_traffic(out, f"{scenario.scenario}: {n_seeds} episodes per setting, "
+                      f"threshold {scenario.threshold}")
     return summary
 
 
