@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import helpers
 import numpy as np
 import pytest
 
@@ -19,24 +20,18 @@ LENGTH = 150.0
 
 
 def three_models(start: float = 0.0):
-    return [ConstantVelocity(), SinusoidalLaneChange("left", WIDTH, LENGTH, start),
-            SinusoidalLaneChange("right", WIDTH, LENGTH, start)]
-
-
-def random_spd(rng, d: int, scale: float) -> np.ndarray:
-    A = rng.normal(size=(d, d))
-    return scale * (A @ A.T / d + 0.1 * np.eye(d))
+    return helpers.three_models(WIDTH, LENGTH, start)
 
 
 def random_tracks(rng, n: int, steps: int, models):
     """Per-track x0 (n, 4), P0 (n, 4, 4) and measurements (steps, n, 2) of random true models."""
-    R = random_spd(rng, 2, 0.1)
+    R = helpers.random_spd(rng, 2, 0.1)
     x_true = np.array([0.0, 10.0, 0.0, 0.0]) + rng.normal(0.0, [0.5, 0.5, 0.1, 0.05], (n, 4))
     params = np.stack([models[rng.integers(len(models))].params for _ in range(n)])
     truth = simulate(params, x_true, steps, DT)[:, 1:]  # (n, steps, 4)
     z = measure(truth, rng.multivariate_normal(np.zeros(2), R, size=(n, steps)))
     x0 = x_true + rng.normal(0.0, [0.5, 0.5, 0.2, 0.1], (n, 4))
-    P0 = np.stack([random_spd(rng, 4, 1.0) for _ in range(n)])
+    P0 = np.stack([helpers.random_spd(rng, 4, 1.0) for _ in range(n)])
     return R, x0, P0, np.swapaxes(z, 0, 1)
 
 
@@ -52,7 +47,7 @@ def snapshot(bank: MMAEBank) -> dict[str, np.ndarray]:
 def test_initial_weights_are_uniform(m):
     rng = np.random.default_rng(m)
     x0 = rng.normal(size=(4, 4))
-    P0 = np.stack([random_spd(rng, 4, 1.0) for _ in range(4)])
+    P0 = np.stack([helpers.random_spd(rng, 4, 1.0) for _ in range(4)])
     bank = MMAEBank(three_models()[:m], DT, 0.01 * np.eye(4), 0.1 * np.eye(2), x0, P0)
     np.testing.assert_allclose(bank.weights, np.full((4, m), 1.0 / m), rtol=1e-15)
     np.testing.assert_allclose(bank.log_weights, np.full((4, m), -np.log(m)), rtol=1e-15)
@@ -69,7 +64,7 @@ def test_weights_are_a_distribution(seed, floor):
     rng = np.random.default_rng(seed)
     models = three_models()
     R, x0, P0, zs = random_tracks(rng, 5, 40, models)
-    bank = MMAEBank(models, DT, random_spd(rng, 4, 1e-2), R, x0, P0, weight_floor=floor)
+    bank = MMAEBank(models, DT, helpers.random_spd(rng, 4, 1e-2), R, x0, P0, weight_floor=floor)
     history = []
     for z in zs:
         bank.step(z)
@@ -91,7 +86,7 @@ def test_nan_row_predicts_only(seed, floor):
     rng = np.random.default_rng(seed)
     models = three_models()
     R, x0, P0, zs = random_tracks(rng, 3, 30, models)
-    Q = np.stack([random_spd(rng, 4, 1e-2) for _ in models])
+    Q = np.stack([helpers.random_spd(rng, 4, 1e-2) for _ in models])
     bank = MMAEBank(models, DT, Q, R, x0, P0, weight_floor=floor)
     others = MMAEBank(models, DT, Q, R, x0[[0, 2]], P0[[0, 2]], weight_floor=floor)
     gaps = {10, 11, 20}
@@ -280,7 +275,7 @@ def test_fifty_tracks_equal_fifty_single_banks(seed):
     n, steps = 50, 25
     R, x0, P0, zs = random_tracks(rng, n, steps, models)
     zs[rng.random((steps, n)) < 0.1] = np.nan  # some missing measurements
-    Q = np.stack([random_spd(rng, 4, 1e-2) for _ in models])
+    Q = np.stack([helpers.random_spd(rng, 4, 1e-2) for _ in models])
     bank = MMAEBank(models, DT, Q, R, x0, P0, weight_floor=1e-4)
     singles = [MMAEBank(models, DT, Q, R, x0[i], P0[i], weight_floor=1e-4) for i in range(n)]
     for z in zs:

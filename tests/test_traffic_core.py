@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+import helpers
 import numpy as np
 import pytest
 
-from behavior_id.core.constant_velocity import ConstantVelocity
 from behavior_id.core.detection import detection_time
 from behavior_id.core.lane_anchoring import LaneAnchoring
-from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import transition
@@ -34,13 +33,7 @@ STRAIGHT, LEFT, RIGHT = 0, 1, 2
 
 
 def three_models(start: float = 0.0):
-    return [ConstantVelocity(), SinusoidalLaneChange("left", WIDTH, LENGTH, start),
-            SinusoidalLaneChange("right", WIDTH, LENGTH, start)]
-
-
-def random_spd(rng, d: int, scale: float) -> np.ndarray:
-    A = rng.normal(size=(d, d))
-    return scale * (A @ A.T / d + 0.1 * np.eye(d))
+    return helpers.three_models(WIDTH, LENGTH, start)
 
 
 def random_tracks(rng, n: int, steps: int):
@@ -53,7 +46,7 @@ def random_tracks(rng, n: int, steps: int):
     truth = simulate(params, truth0, steps, DT)[:, 1:]  # (n, steps, 4)
     z = truth[..., [0, 2]] + rng.normal(0.0, np.sqrt(0.05), (n, steps, 2))
     x0 = truth0 + rng.normal(0.0, [0.5, 0.5, 0.1, 0.05], (n, 4))
-    covs = np.stack([random_spd(rng, 4, 1.0) for _ in range(n)])
+    covs = np.stack([helpers.random_spd(rng, 4, 1.0) for _ in range(n)])
     return x0, covs, np.swapaxes(z, 0, 1)
 
 
