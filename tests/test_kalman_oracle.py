@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import helpers
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
@@ -84,16 +85,11 @@ def eq5(weights, means, covs):
 # -- seeded inputs -------------------------------------------------------------------------------
 
 
-def random_spd(rng, d: int, scale: float) -> np.ndarray:
-    A = rng.normal(size=(d, d))
-    return scale * (A @ A.T / d + 0.1 * np.eye(d))
-
-
 def random_problem(rng, true_model, steps: int = STEPS):
     """Random Q, R, P0, x0 and measurements of the true model's trajectory plus noise."""
-    Q = random_spd(rng, 4, 1e-2)
-    R = random_spd(rng, 2, 0.1)
-    P0 = random_spd(rng, 4, 1.0)
+    Q = helpers.random_spd(rng, 4, 1e-2)
+    R = helpers.random_spd(rng, 2, 0.1)
+    P0 = helpers.random_spd(rng, 4, 1.0)
     x_true = np.array([0.0, 10.0, 0.0, 0.0]) + rng.normal(0.0, [0.5, 0.5, 0.1, 0.05])
     truth = simulate(true_model.params, x_true, steps, DT)[1:]
     z = measure(truth, rng.multivariate_normal(np.zeros(2), R, size=steps))
@@ -153,7 +149,7 @@ def run_bank_against_filterpy(seed, names, q_per_model, n_tracks=4):
     truths = ["cv", "left", "right"]
     problems = [random_problem(rng, MODELS[truths[(seed + i) % 3]]) for i in range(n_tracks)]
     R = problems[0][1]  # the bank has one R for every track
-    Q = np.stack([random_spd(rng, 4, 1e-2) for _ in range(m)]) if q_per_model \
+    Q = np.stack([helpers.random_spd(rng, 4, 1e-2) for _ in range(m)]) if q_per_model \
         else problems[0][0]
     x0 = np.stack([p[3] for p in problems])
     P0 = np.stack([p[2] for p in problems])
@@ -227,8 +223,8 @@ def zero_vy_matrix(dt: float) -> np.ndarray:
 
 def block_diagonal(rng, scale: float) -> np.ndarray:
     M = np.zeros((4, 4))
-    M[:2, :2] = random_spd(rng, 2, scale)
-    M[2:, 2:] = random_spd(rng, 2, scale)
+    M[:2, :2] = helpers.random_spd(rng, 2, scale)
+    M[2:, 2:] = helpers.random_spd(rng, 2, scale)
     return M
 
 
