@@ -20,16 +20,15 @@ import pandas as pd
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
 from behavior_id.atomic_io import write_csv
-from behavior_id.core.constant_velocity import ConstantVelocity
 from behavior_id.core.kalman import predict_kernel, update_kernel
 from behavior_id.core.lane_change import SinusoidalLaneChange
+from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import MotionModel
 
 DT = 0.1
-MODELS: list[MotionModel] = [ConstantVelocity(), SinusoidalLaneChange("left", 3.7, 150.0),
-                             SinusoidalLaneChange("right", 3.7, 150.0)]
+MODELS: list[MotionModel] = maneuver_models(3.7, 150.0)
 Q = 1e-3 * np.eye(4)
 R = 2.5e-3 * np.eye(2)
 X0 = np.array([0.0, 10.0, 0.0, 0.0])

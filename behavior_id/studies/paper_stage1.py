@@ -21,9 +21,9 @@ from tqdm import tqdm
 
 from behavior_id.atomic_io import write_csv
 from behavior_id.config_loading import ConfigError, build_from_file
-from behavior_id.core.constant_velocity import ConstantVelocity
 from behavior_id.core.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
-from behavior_id.core.lane_change import JACOBIANS, SinusoidalLaneChange
+from behavior_id.core.lane_change import JACOBIANS
+from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.synthetic_truth import measure, simulate
 from behavior_id.study_figures import plot_summary, plot_weights
@@ -150,11 +150,7 @@ def load(path: str | Path, data: dict) -> Stage1Study:
 
 def models(study: Stage1Study) -> list:
     """The bank's models, in weight-column order: straight, left, right."""
-    return [ConstantVelocity(),
-            SinusoidalLaneChange("left", study.lane_width, study.length,
-                                 jacobian_form=study.jacobian_form),
-            SinusoidalLaneChange("right", study.lane_width, study.length,
-                                 jacobian_form=study.jacobian_form)]
+    return maneuver_models(study.lane_width, study.length, study.jacobian_form)
 
 
 def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
