@@ -114,7 +114,7 @@ class MMAEBank:
             log_w=np.full((n, m), -np.log(m)),
         )
         self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
-        self._after_track_change(np.zeros(n, dtype=bool))
+        self._refresh_buffers(np.zeros(n, dtype=bool))
 
     # -- stepping -------------------------------------------------------------------------------
 
@@ -180,7 +180,7 @@ class MMAEBank:
             log_w=np.ascontiguousarray(np.concatenate([s.log_w, np.full((k, m), -np.log(m))])))
         self._params = np.ascontiguousarray(np.concatenate(
             [self._params, np.broadcast_to(self._base_params, (k, m, N_PARAMS))]))
-        self._after_track_change(np.concatenate([np.ones(self.n_tracks - k, bool),
+        self._refresh_buffers(np.concatenate([np.ones(self.n_tracks - k, bool),
                                                  np.zeros(k, bool)]))
 
     def keep_tracks(self, keep: np.ndarray) -> None:
@@ -206,8 +206,13 @@ class MMAEBank:
         self._prior = (np.empty((self.n_tracks * self.n_models, 4)),
                        np.empty((self.n_tracks * self.n_models, 4, 4)))
 
-    def _after_track_change(self, old: np.ndarray) -> None:
-        """Resize per-track buffers after tracks were appended (``old`` marks the old ones)."""
+    def _refresh_buffers(self, old: np.ndarray) -> None:
+        """Resize the per-track buffers and recompute the mixture after the state changed.
+
+        Args:
+            old: Mask over the current tracks of those whose last log-likelihood and NIS are
+                kept; the others (new tracks) get NaN.
+        """
         n, m = self.n_tracks, self.n_models
         log_lik, nis = np.full((n, m), np.nan), np.full((n, m), np.nan)
         log_lik[old], nis[old] = self._log_lik, self._nis
@@ -251,7 +256,7 @@ class MMAEBank:
             raise ValueError(f"log_w rows must be log-weights summing to one; got sums "
                              f"{check.show(total)}")
         self.state = BankState(x=self.state.x, P=self.state.P, log_w=log_w.copy())
-        self._after_track_change(np.ones(self.n_tracks, dtype=bool))
+        self._refresh_buffers(np.ones(self.n_tracks, dtype=bool))
 
     @property
     def model_params(self) -> np.ndarray:

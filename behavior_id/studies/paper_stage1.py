@@ -23,7 +23,7 @@ from behavior_id.atomic_io import write_csv
 from behavior_id.config_loading import ConfigError, build_from_file
 from behavior_id.core.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
 from behavior_id.core.lane_change import JACOBIANS
-from behavior_id.core.maneuver_bank import maneuver_models
+from behavior_id.core.maneuver_bank import diagonal, maneuver_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.synthetic_truth import measure, simulate
 from behavior_id.study_figures import plot_summary, plot_weights
@@ -33,14 +33,6 @@ SUMMARY_COLUMNS = ["case", "maneuver", "runs", "identified_pct", "median_s", "p1
                    "first_argmax_median_s", "majority_median_s"]
 #: The threshold of the ``majority`` columns: the true weight holds a lasting majority.
 MAJORITY = 0.5
-
-
-def _diagonal(name: str, value: float | tuple[float, ...], size: int) -> np.ndarray:
-    entries = np.full(size, value) if isinstance(value, float) else np.asarray(value)
-    if entries.shape != (size,) or not np.all(np.isfinite(entries)) or np.any(entries < 0):
-        raise ValueError(f"{name} must be a number >= 0 or a list of {size} such numbers "
-                         f"(the diagonal); got {value!r}")
-    return np.diag(entries)
 
 
 @dataclass(frozen=True)
@@ -65,16 +57,16 @@ class NoiseCase:
     dt: float | None = None
 
     def __post_init__(self) -> None:
-        _diagonal("Q", self.Q, 4)
-        if np.any(np.diag(_diagonal("R", self.R, 2)) <= 0):
+        diagonal("Q", self.Q, 4)
+        if np.any(np.diag(diagonal("R", self.R, 2)) <= 0):
             raise ValueError(f"R must be > 0; got {self.R!r}")
-        _diagonal("P0", self.P0, 4)
+        diagonal("P0", self.P0, 4)
         if self.dt is not None and not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be > 0; got {self.dt!r}")
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(Q (4, 4), R (2, 2), P0 (4, 4))``."""
-        return _diagonal("Q", self.Q, 4), _diagonal("R", self.R, 2), _diagonal("P0", self.P0, 4)
+        return diagonal("Q", self.Q, 4), diagonal("R", self.R, 2), diagonal("P0", self.P0, 4)
 
 
 @dataclass(frozen=True)
