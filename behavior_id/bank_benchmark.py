@@ -25,7 +25,7 @@ from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.motion_model import MotionModel
+from behavior_id.core.motion_model import N_PARAMS, MotionModel
 
 DT = 0.1
 MODELS: list[MotionModel] = maneuver_models(3.7, 150.0)
@@ -125,7 +125,7 @@ def phase_shares(n: int, steps: int) -> dict[str, float]:
     s = bank.state
     x, P = s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4)
     params = np.ascontiguousarray(np.broadcast_to(np.stack([mm.params for mm in MODELS]),
-                                                  (n, m, 4))).reshape(-1, 4)
+                                                  (n, m, N_PARAMS))).reshape(-1, N_PARAMS)
     Qm = np.ascontiguousarray(np.broadcast_to(Q, (m, 4, 4)))
     xp, Pp, xu, Pu = np.empty_like(x), np.empty_like(P), np.empty_like(x), np.empty_like(P)
     ll, nis, log_w = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))

@@ -69,7 +69,8 @@ def parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
     demo.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
     demo.add_argument("--no-progress", action="store_true")
-    cal = sub.add_parser("calibrate", help="measure a scenario's lane-change length L")
+    cal = sub.add_parser("calibrate", help="measure the lane-change shape (length L, lateral "
+                                           "gains) at a scenario's speeds")
     cal.add_argument("file", type=Path)
     cal.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
     cal.add_argument("--no-progress", action="store_true")

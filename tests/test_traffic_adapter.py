@@ -97,7 +97,7 @@ def test_observer_tracks_vehicles_and_is_deterministic(env_id):
 
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"sensor_range": -5.0}, "sensor_range must be a finite number > 0; got -5.0"),
-    ({"length": 0.0}, "length must be a finite number > 0; got 0.0"),
+    ({"shape": 25.0}, "shape must be a LaneChangeShape; got 25.0"),
     ({"noise": 0.05}, "noise must be a NoiseModel; got 0.05"),
 ])
 def test_observer_rejects_bad_arguments(kwargs, match):
@@ -130,6 +130,8 @@ name = "white_20cm"
 white_std = 0.2
 [bank]
 length = 25.0
+stiffness = 1.7
+damping = 2.3
 """
 
 
@@ -142,7 +144,7 @@ def test_runner_writes_tables_deterministically(tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     assert (tmp_path / "a" / "variants.png").read_bytes()[:4] == b"\x89PNG"
     summary = pd.read_csv(tmp_path / "a" / "summary.csv")
-    assert set(summary["variant"]) == {"paper", "floor", "reanchored"}
+    assert set(summary["variant"]) == {"paper", "floor", "reanchored", "lane_target"}
     assert set(summary["noise"]) == {"white_5cm", "white_20cm"}
     tracks = pd.read_csv(tmp_path / "a" / "tracks.csv")
     assert {"vehicle_id", "p_left", "true_state"} <= set(tracks.columns)

@@ -18,7 +18,7 @@ import pandas as pd
 from behavior_id.adapters.road_frame import RoadFrame
 from behavior_id.adapters.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
-from behavior_id.core.maneuver_bank import ManeuverBankConfig
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.tracked_bank import TrackedBank
 
@@ -32,7 +32,8 @@ class ManeuverObserver(gym.Wrapper):
         env: A highway-env environment.
         noise: Measurement noise added to the road-frame positions.
         sensor_range: Sensor range around the ego vehicle [m].
-        length: Lane-change length L of the bank's models [m] (see ``behavior-id calibrate``).
+        shape: Lane-change shape of the traffic (length, lateral gains; see ``behavior-id
+            calibrate``); the default is highway-env's default controller.
         bank: Bank settings; the observer runs its last variant.
 
     Raises:
@@ -41,7 +42,7 @@ class ManeuverObserver(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, *, noise: NoiseModel | None = None,
-                 sensor_range: float = 200.0, length: float = 100.0,
+                 sensor_range: float = 200.0, shape: LaneChangeShape | None = None,
                  bank: ManeuverBankConfig | None = None) -> None:
         super().__init__(env)
         if not hasattr(env.unwrapped, "road") or not hasattr(env.unwrapped, "default_config"):
@@ -52,7 +53,9 @@ class ManeuverObserver(gym.Wrapper):
             raise ValueError(f"bank must be a ManeuverBankConfig; got {bank!r}")
         self.noise_model = noise if noise is not None else NoiseModel()
         self.sensor_range = positive_scalar("sensor_range", sensor_range)
-        self.length = positive_scalar("length", length)
+        if shape is not None and not isinstance(shape, LaneChangeShape):
+            raise ValueError(f"shape must be a LaneChangeShape; got {shape!r}")
+        self.shape = shape if shape is not None else LaneChangeShape()
         self.bank_config = bank if bank is not None else ManeuverBankConfig()
         self.tracks: TrackedBank | None = None
 
@@ -72,7 +75,7 @@ class ManeuverObserver(gym.Wrapper):
         self._noise = MeasurementNoise(self.noise_model, np.random.default_rng(seed))
         lane_width = float(road.network.lanes_list()[0].width)
         self.tracks = self.bank_config.build(self.bank_config.variants[-1], self.dt, lane_width,
-                                             self.length, self.noise_model.white_std)
+                                             self.shape, self.noise_model.white_std)
         info["tracks"] = self._observe()
         return obs, info
 

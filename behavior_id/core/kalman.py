@@ -40,7 +40,7 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     (its upper triangle is read) and ``Q`` is symmetrised.
 
     Args:
-        x, P, p: (N, 4), (N, 4, 4), (N, 4).
+        x, P, p: (N, 4), (N, 4, 4), (N, 6).
         Q: (K, 4, 4); filter i uses ``Q[i % K]``.
         dt: Sampling time [s].
         x_out, P_out: Outputs (N, 4), (N, 4, 4); must not alias the inputs.
@@ -49,13 +49,13 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     q = -1
     for i in range(x.shape[0]):
         q = q + 1 if q + 1 < n_q else 0  # q = i % n_q, without an integer division
-        mode, amp, length, start = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
+        mode, amp, length, start, k_y, k_v = p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5]
         px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        a, b, c, d = lateral_row(mode, amp, length, start, px, vx, dt)  # last row of F
+        a, b, c, d = lateral_row(mode, amp, length, start, k_y, k_v, px, vx, dt)  # last row of F
         x_out[i, 0] = px + vx * dt  # x- = f(x)
         x_out[i, 1] = vx
         x_out[i, 2] = py + vy * dt
-        x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, px, vx, vy, dt)
+        x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, k_y, k_v, px, vx, py, vy, dt)
         p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
         p11, p12, p13 = P[i, 1, 1], P[i, 1, 2], P[i, 1, 3]
         p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
@@ -185,7 +185,7 @@ def predict(
     Args:
         x: Means ``(..., 4)``.
         P: Covariances ``(..., 4, 4)``.
-        params: Packed model parameters ``(..., 4)``.
+        params: Packed model parameters ``(..., 6)``.
         Q: Process noise covariances ``(..., 4, 4)``.
         dt: Sampling time T [s].
 

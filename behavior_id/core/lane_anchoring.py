@@ -57,12 +57,16 @@ class LaneAnchoring:
         if real_number("noise_margin", self.noise_margin) < 0:
             raise ValueError(f"noise_margin must be >= 0; got {self.noise_margin!r}")
 
+    def birth_anchors(self, x0: np.ndarray) -> np.ndarray:
+        """Starts ``(k,)`` [m] of new tracks at states ``x0`` ``(k, 4)``: their position."""
+        return np.asarray(x0)[:, 0].copy()
+
     def update(self, params: np.ndarray, x: np.ndarray, P: np.ndarray, log_w: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
         """Apply both rules.
 
         Args:
-            params: Packed model parameters per track and model ``(n, M, 4)``.
+            params: Packed model parameters per track and model ``(n, M, 6)``.
             x: Combined state estimates ``(n, 4)``.
             P: Their covariances ``(n, 4, 4)``.
             log_w: Normalised log-weights ``(n, M)``.
@@ -70,7 +74,7 @@ class LaneAnchoring:
         Returns:
             The new starts ``(n, M)`` [m] and log-weights ``(n, M)``.
         """
-        mode, amplitude, length, start = np.moveaxis(params, -1, 0)
+        mode, amplitude, length, start = np.moveaxis(params[..., :4], -1, 0)
         lane_change = mode != CARRY
         px, py = x[:, :1], x[:, 2:3]
         w = np.exp(log_w)

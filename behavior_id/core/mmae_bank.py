@@ -258,9 +258,36 @@ class MMAEBank:
         self.state = BankState(x=self.state.x, P=self.state.P, log_w=log_w.copy())
         self._refresh_buffers(np.ones(self.n_tracks, dtype=bool))
 
+    def restart_models(self, mask: np.ndarray) -> None:
+        """Restart chosen filters from their track's combined estimate, eqs (4)-(5).
+
+        ``x_ij = x_i``, ``P_ij = P_i`` where ``mask[i, j]``; the weights are left alone. This is
+        IMM's mixing step taken for those filters only: a filter whose model was wrong for a
+        while lags the vehicle, and restarting it lets its model be judged from the best
+        estimate now.
+
+        Args:
+            mask: Boolean ``(n, M)``.
+
+        Raises:
+            ValueError: If the shape is wrong.
+        """
+        mask = np.asarray(mask)
+        if mask.shape != (self.n_tracks, self.n_models) or mask.dtype != bool:
+            raise ValueError(f"mask must be boolean of shape ({self.n_tracks}, "
+                             f"{self.n_models}); got {mask.dtype} {mask.shape}")
+        if not mask.any():
+            return
+        x, P = self.state.x.copy(), self.state.P.copy()
+        rows, cols = np.nonzero(mask)
+        x[rows, cols] = self._x_mix[rows]
+        P[rows, cols] = self._P_mix[rows]
+        self.state = BankState(x=x, P=P, log_w=self.state.log_w)
+        self._refresh_buffers(np.ones(self.n_tracks, dtype=bool))
+
     @property
     def model_params(self) -> np.ndarray:
-        """Packed model parameters per track and model ``(n, M, 4)``."""
+        """Packed model parameters per track and model ``(n, M, 6)``."""
         return _readonly(self._params)
 
     # -- reading --------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ left, velocities in [m/s]. Every model of the family shares
     y_{k+1}  = y_k + vy_k T
 
 and differs only in the lateral velocity, chosen by a packed parameter vector
-``(mode, amplitude, length, start)``:
+``(mode, amplitude, length, start, stiffness, damping)``:
 
 * ``mode = CARRY`` (constant velocity): ``vy_{k+1} = vy_k``.
 * ``mode = SINUSOID`` or ``SINUSOID_PRINTED`` (sinusoidal lane change, paper eqs (6)-(10)):
@@ -19,6 +19,15 @@ and differs only in the lateral velocity, chosen by a packed parameter vector
   with signed amplitude ``A = +w`` for a left and ``A = -w`` for a right lane change of lane width
   ``w`` [m] and maneuver length ``L`` [m]. Outside the window the maneuver has not begun or is
   over; the paper's sinusoid would reverse there.
+* ``mode = LANE_TARGET`` (steering towards a target lane's centre, onset-free):
+
+      vy_{k+1} = vy_k + T (k_y (start + amplitude - y_k) - k_v vy_k)
+
+  with ``start`` the origin lane's centre y [m], ``amplitude`` the target's offset from it
+  (``0`` keeps the lane, ``+-w`` changes lanes), stiffness ``k_y`` [1/s^2] and damping ``k_v``
+  [1/s]. This is the Euler step of the second-order lateral dynamics ``y'' = k_y (y_t - y) -
+  k_v y'`` of a proportional lane-keeping controller (highway-env's has ``k_y = 1 / (tau_lat
+  tau_head)`` and ``k_v = 1 / tau_head``). Its Jacobian row is ``(0, 0, -T k_y, 1 - T k_v)``.
 
 The Jacobian has the form ``[[1, T, 0, 0], [0, 1, 0, 0], [0, 0, 1, T], [a, b, c, d]]``: only the
 last row differs between models. ``SINUSOID`` uses the exact derivative (theta = pi (x_{k+1} -
@@ -46,9 +55,10 @@ from behavior_id.core.batching import broadcast_flat
 CARRY = 0.0
 SINUSOID = 1.0
 SINUSOID_PRINTED = 2.0
+LANE_TARGET = 3.0
 
-#: Length of the packed parameter vector ``(mode, amplitude, length, start)``.
-N_PARAMS = 4
+#: Length of the packed parameter vector ``(mode, amplitude, length, start, stiffness, damping)``.
+N_PARAMS = 6
 
 
 # The compiled helpers take scalars only: passing arrays between compiled functions costs
@@ -56,11 +66,15 @@ N_PARAMS = 4
 
 
 @njit(cache=True)
-def lateral_velocity_next(mode: float, amplitude: float, length: float, start: float, x: float,
-                          vx: float, vy: float, dt: float) -> float:
+def lateral_velocity_next(mode: float, amplitude: float, length: float, start: float,
+                          stiffness: float, damping: float, x: float, vx: float, y: float,
+                          vy: float, dt: float) -> float:
     """Next lateral velocity ``vy_{k+1}`` [m/s] of one model (see the module docstring)."""
     if mode == CARRY:
         return vy
+    if mode == LANE_TARGET:
+        # vy' = vy + T (k_y (y_t - y) - k_v vy)
+        return vy + dt * (stiffness * (start + amplitude - y) - damping * vy)
     u = x + vx * dt - start  # x_{k+1} - start
     if u < 0.0 or u > length:
         return 0.0
@@ -68,11 +82,14 @@ def lateral_velocity_next(mode: float, amplitude: float, length: float, start: f
 
 
 @njit(cache=True)
-def lateral_row(mode: float, amplitude: float, length: float, start: float, x: float, vx: float,
-                dt: float) -> tuple[float, float, float, float]:
+def lateral_row(mode: float, amplitude: float, length: float, start: float, stiffness: float,
+                damping: float, x: float, vx: float, dt: float
+                ) -> tuple[float, float, float, float]:
     """Last Jacobian row ``(a, b, c, d) = d vy_{k+1} / d (x, vx, y, vy)`` of one model."""
     if mode == CARRY:
         return 0.0, 0.0, 0.0, 1.0
+    if mode == LANE_TARGET:
+        return 0.0, 0.0, -dt * stiffness, 1.0 - dt * damping
     u = x + vx * dt - start
     if u < 0.0 or u > length:
         return 0.0, 0.0, 0.0, 0.0
@@ -96,7 +113,8 @@ def transition_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) 
         out[i, 0] = px + vx * dt  # x_{k+1} = x_k + vx_k T
         out[i, 1] = vx  # vx_{k+1} = vx_k
         out[i, 2] = py + vy * dt  # y_{k+1} = y_k + vy_k T
-        out[i, 3] = lateral_velocity_next(p[i, 0], p[i, 1], p[i, 2], p[i, 3], px, vx, vy, dt)
+        out[i, 3] = lateral_velocity_next(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5],
+                                          px, vx, py, vy, dt)
 
 
 @njit(cache=True)
@@ -109,7 +127,8 @@ def jacobian_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) ->
         out[i, 1, 1] = 1.0
         out[i, 2, 2] = 1.0
         out[i, 2, 3] = dt
-        a, b, c, d = lateral_row(p[i, 0], p[i, 1], p[i, 2], p[i, 3], x[i, 0], x[i, 1], dt)
+        a, b, c, d = lateral_row(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5], x[i, 0],
+                                 x[i, 1], dt)
         out[i, 3, 0] = a
         out[i, 3, 1] = b
         out[i, 3, 2] = c
@@ -121,7 +140,7 @@ def transition(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)`` as ``(x [m], vx [m/s], y [m], vy [m/s])``.
-        params: Packed model parameters ``(..., 4)``.
+        params: Packed model parameters ``(..., 6)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -140,7 +159,7 @@ def jacobian(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)``.
-        params: Packed model parameters ``(..., 4)``.
+        params: Packed model parameters ``(..., 6)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -165,7 +184,10 @@ class MotionModel:
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(mode, amplitude [m], length [m], start [m])``."""
+        """Packed parameters of the model.
+
+        ``(mode, amplitude [m], length [m], start [m], stiffness [1/s^2], damping [1/s])``.
+        """
         raise NotImplementedError
 
     def transition(self, x: np.ndarray, dt: float) -> np.ndarray:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from behavior_id.core.lane_anchoring import LaneAnchoring
+from behavior_id.core.lane_reference import LaneReference
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import MotionModel
 
@@ -28,12 +29,14 @@ class TrackedBank:
         P0: Initial covariance of a new track ``(4, 4)``.
         initial_speed: Prior longitudinal speed of a new track [m/s] (``P0`` sets its spread).
         weight_floor: The bank's weight floor.
-        anchoring: Re-anchoring rules, or ``None`` for anchors fixed at track birth.
+        anchoring: Re-anchoring rules (:mod:`.lane_anchoring` for the sinusoids,
+            :mod:`.lane_reference` for the lane-target models), or ``None`` for anchors fixed
+            at track birth.
     """
 
     def __init__(self, models: Sequence[MotionModel], dt: float, Q: np.ndarray, R: np.ndarray,
                  P0: np.ndarray, initial_speed: float, *, weight_floor: float = 0.0,
-                 anchoring: LaneAnchoring | None = None) -> None:
+                 anchoring: LaneAnchoring | LaneReference | None = None) -> None:
         self.bank = MMAEBank(models, dt, Q, R, np.empty((0, 4)), P0, weight_floor=weight_floor,
                              n_tracks=0)
         self.P0 = np.asarray(P0, dtype=np.float64)
@@ -70,7 +73,9 @@ class TrackedBank:
             x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], self.initial_speed, z[new, 1]
             self.bank.add_tracks(x0, self.P0)
             starts = self.bank.starts.copy()
-            starts[-len(x0):] = x0[:, :1]  # a new track's maneuvers are anchored at its birth
+            # a new track's maneuvers are anchored at its birth
+            anchors = x0[:, 0] if self.anchoring is None else self.anchoring.birth_anchors(x0)
+            starts[-len(x0):] = anchors[:, None]
             self.bank.set_starts(starts)
             self.ids = np.concatenate([self.ids, ids[new]])
         if self.anchoring is not None:

@@ -23,7 +23,7 @@ from behavior_id.atomic_io import write_csv
 from behavior_id.config_loading import ConfigError, build_from_file
 from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.lane_change_events import lane_change_events
-from behavior_id.core.maneuver_bank import ManeuverBankConfig
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.traffic_metrics import (
     LABELS,
@@ -34,7 +34,7 @@ from behavior_id.core.traffic_metrics import (
 )
 from behavior_id.study_figures import plot_traffic
 
-MAIN_VARIANT = "reanchored"
+MAIN_VARIANT = "lane_target"
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
 CALIBRATION_SEED0 = 100_000
 
@@ -198,12 +198,16 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
     """Measure the lane-change length and duration of every setting at the scenario's speeds.
 
     Completed (not aborted) lane changes of ``calibration_seeds`` episodes are measured from
-    onset to end: the median longitudinal distance is the bank's L.
+    onset to end: the median longitudinal distance is the sinusoidal banks' L, and a least-squares
+    fit of the lateral acceleration gives the lane-target banks' gains
+    (:func:`~behavior_id.core.lane_target.fit_gains`).
     """
+    from behavior_id.core.lane_target import fit_gains
+
     seeds = [CALIBRATION_SEED0 + i for i in range(scenario.calibration_seeds)]
     table = []
     for setting in scenario.lane_change:
-        lengths, durations, speeds = [], [], []
+        lengths, durations, speeds, offsets, ys = [], [], [], [], []
         for _, rows, lane_width in record(scenario, setting, seeds, progress):
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
             events = events[~events["aborted"] & (events["crossing"] >= 0)]
@@ -214,13 +218,19 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
                 lengths.append(x1 - x0)
                 durations.append((event.end - event.onset) * scenario.dt)
                 speeds.append(by_key.loc[(event.vehicle, event.onset), "speed"])
+                span = by_key.loc[event.vehicle].loc[event.onset:event.end]
+                offsets.append(span["target_offset"].to_numpy())
+                ys.append(span["y"].to_numpy())
         if not lengths:
             raise ConfigError(f"scenario {scenario.scenario!r}, lane_change {setting.name!r}: "
                               "no completed lane change to calibrate on")
+        stiffness, damping, residual = fit_gains(offsets, ys, scenario.dt)
         table.append({"setting": setting.name, "events": len(lengths),
                       "length_m": float(np.median(lengths)),
                       "duration_s": float(np.median(durations)),
-                      "speed_mps": float(np.median(speeds))})
+                      "speed_mps": float(np.median(speeds)),
+                      "stiffness_per_s2": stiffness, "damping_per_s": damping,
+                      "accel_residual_mps2": residual})
     return pd.DataFrame(table)
 
 
@@ -228,7 +238,7 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
 
 
 def identify(scenario: Scenario, rows: pd.DataFrame, seed: int, noise_index: int,
-             lane_width: float, length: float) -> dict[str, pd.DataFrame]:
+             lane_width: float, shape: LaneChangeShape) -> dict[str, pd.DataFrame]:
     """Run every bank variant on one episode at one noise level.
 
     Returns:
@@ -247,7 +257,7 @@ def identify(scenario: Scenario, rows: pd.DataFrame, seed: int, noise_index: int
                          noise.measure(ids, all_xy[part], scenario.dt)))
     out = {}
     for variant in scenario.bank.variants:
-        tracked = scenario.bank.build(variant, scenario.dt, lane_width, length,
+        tracked = scenario.bank.build(variant, scenario.dt, lane_width, shape,
                                       noise_level.white_std)
         chunks = []
         for step, ids, z in measured:
@@ -367,16 +377,26 @@ def calibration_path(out_dir: Path) -> Path:
     return out_dir / "calibration.csv"
 
 
-def lengths(scenario: Scenario, out_dir: Path, progress: bool) -> dict[str, float]:
-    """L per setting: the scenario's own, or the calibration table (made if missing)."""
-    if scenario.bank.length is not None:
-        return {s.name: scenario.bank.length for s in scenario.lane_change}
+CALIBRATED = ("length_m", "stiffness_per_s2", "damping_per_s")
+
+
+def shapes(scenario: Scenario, out_dir: Path, progress: bool) -> dict[str, LaneChangeShape]:
+    """Lane-change shape per setting.
+
+    From the calibration table (made if missing or stale), with the scenario's own bank values
+    where set.
+    """
+    bank = scenario.bank
+    if None not in (bank.length, bank.stiffness, bank.damping):
+        return {s.name: bank.shape(LaneChangeShape()) for s in scenario.lane_change}
     path = calibration_path(out_dir)
     table = pd.read_csv(path) if path.is_file() else None
-    if table is None or set(table["setting"]) != {s.name for s in scenario.lane_change}:
+    if (table is None or set(table["setting"]) != {s.name for s in scenario.lane_change}
+            or not set(CALIBRATED) <= set(table.columns)):
         table = calibrate(scenario, progress)
         write_csv(table, path)
-    return dict(zip(table["setting"], table["length_m"], strict=True))
+    return {row.setting: bank.shape(LaneChangeShape(*(getattr(row, c) for c in CALIBRATED)))
+            for row in table.itertuples()}
 
 
 def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
@@ -397,7 +417,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     """
     out = Path(out_dir)
     n_seeds = scenario.seeds if seeds is None else seeds
-    length = lengths(scenario, out, progress)
+    shape = shapes(scenario, out, progress)
     event_tables, alarm_rows, confusion_rows, track_tables = [], [], [], []
     for setting in scenario.lane_change:
         recordings = record(scenario, setting, list(range(n_seeds)), progress)
@@ -406,7 +426,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
                                                  f"{setting.name} identify", unit="cell",
                                                  disable=not progress):
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
-            estimates = identify(scenario, rows, seed, k, lane_width, length[setting.name])
+            estimates = identify(scenario, rows, seed, k, lane_width, shape[setting.name])
             label = {"scenario": scenario.scenario, "setting": setting.name,
                      "noise": scenario.noise[k].name}
             for variant, est in estimates.items():

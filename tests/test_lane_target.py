@@ -1,0 +1,303 @@
+"""Oracle tests of the onset-free lane-target models, the origin-lane rule, filter restarts and
+the gain fit."""
+
+from __future__ import annotations
+
+import helpers
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from behavior_id.core import kalman
+from behavior_id.core.lane_reference import LaneReference
+from behavior_id.core.lane_target import LaneTarget, fit_gains
+from behavior_id.core.maneuver_bank import (
+    LaneChangeShape,
+    ManeuverBankConfig,
+    lane_target_models,
+)
+from behavior_id.core.mixture import combine
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.synthetic_truth import simulate
+
+SEEDS = range(6)
+H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+WIDTH = 4.0
+
+
+def random_model(rng, target):
+    return LaneTarget(target, float(rng.uniform(2.5, 4.5)), float(rng.uniform(0.1, 5.0)),
+                      float(rng.uniform(0.0, 4.0)), float(rng.uniform(-12.0, 4.0)))
+
+
+def affine_form(model: LaneTarget, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``x_{k+1} = F x_k + g``, built by hand from the model's equations."""
+    k_y, k_v = model.stiffness, model.damping
+    F = np.array([[1.0, dt, 0.0, 0.0],
+                  [0.0, 1.0, 0.0, 0.0],
+                  [0.0, 0.0, 1.0, dt],
+                  [0.0, 0.0, -dt * k_y, 1.0 - dt * k_v]])
+    g = np.array([0.0, 0.0, 0.0, dt * k_y * (model.centre + model.offset)])
+    return F, g
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("target", ["straight", "left", "right"])
+def test_transition_and_jacobian_equal_the_hand_built_affine_map(seed, target):
+    rng = np.random.default_rng(seed)
+    model, dt = random_model(rng, target), float(rng.choice([0.04, 0.1, 0.25]))
+    F, g = affine_form(model, dt)
+    states = rng.uniform(-20, 30, (25, 4))
+    np.testing.assert_allclose(model.transition(states, dt), states @ F.T + g, rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(model.jacobian(states, dt), np.broadcast_to(F, (25, 4, 4)),
+                               rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_jacobian_matches_central_difference(seed):
+    rng = np.random.default_rng(seed)
+    model, dt = random_model(rng, ["straight", "left", "right"][seed % 3]), 0.1
+    x = rng.uniform(-10, 30, 4)
+    jac = np.empty((4, 4))
+    for j in range(4):
+        h = np.zeros(4)
+        h[j] = 1e-6 * max(1.0, abs(x[j]))
+        jac[:, j] = (model.transition(x + h, dt) - model.transition(x - h, dt)) / (2 * h[j])
+    np.testing.assert_allclose(model.jacobian(x, dt), jac, rtol=0, atol=1e-7)
+
+
+def test_targets_are_left_positive_in_the_road_frame():
+    """ISO 8855: a left lane change steers towards +y, a right one towards -y."""
+    x = np.array([0.0, 25.0, 0.0, 0.0])
+    vy = {t: LaneTarget(t, WIDTH, 1.0, 1.0).transition(x, 0.1)[3]
+          for t in ("straight", "left", "right")}
+    assert vy["straight"] == 0.0
+    assert vy["left"] == pytest.approx(0.4) and vy["right"] == pytest.approx(-0.4)
+
+
+@pytest.mark.parametrize("target", ["left", "right"])
+def test_simulated_lane_change_settles_one_lane_over_without_reversing(target):
+    """highway-env's gains (damping ratio 0.87) overshoot by well under 1 % of a lane."""
+    model = LaneTarget(target, 3.5, 1 / 3, 1.0, centre=-3.5)
+    path = simulate(model.params, np.array([0.0, 25.0, -3.5, 0.0]), 300, 0.1)
+    progress = (path[:, 2] + 3.5) / model.offset  # 0 in the origin lane, 1 in the target
+    assert abs(progress[-1] - 1.0) < 1e-3
+    assert progress.max() < 1.01 and progress.min() >= 0.0
+    assert np.all(np.diff(progress)[: np.argmax(progress)] >= 0)  # no reversal before arrival
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_ekf_step_equals_filterpy_linear_kalman_filter_with_input(seed):
+    """The model is affine, so the EKF is filterpy's KF with ``B u = g``."""
+    rng = np.random.default_rng(seed)
+    model, dt = random_model(rng, ["straight", "left", "right"][seed % 3]), 0.1
+    F, g = affine_form(model, dt)
+    Q, R, P0 = (helpers.random_spd(rng, 4, 1e-2), helpers.random_spd(rng, 2, 0.05),
+                helpers.random_spd(rng, 4, 1.0))
+    kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=1)
+    kf.F, kf.B, kf.H, kf.Q, kf.R = F, g[:, None], H, Q, R
+    kf.x = rng.normal(0, 1, 4) + np.array([0, 25, model.centre, 0])
+    kf.P = P0.copy()
+    x, P = kf.x.copy(), P0.copy()
+    for _ in range(40):
+        z = rng.normal(0, 1, 2) + np.array([x[0], x[2]])
+        x, P = kalman.predict(x, P, model.params, Q, dt)
+        kf.predict(u=np.array([1.0]))
+        np.testing.assert_allclose(x, kf.x, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(P, kf.P, rtol=1e-10, atol=1e-10)
+        x, P, log_lik, _ = kalman.update(x, P, z, R)
+        kf.update(z)
+        np.testing.assert_allclose(x, kf.x, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(P, kf.P, rtol=1e-10, atol=1e-10)
+        assert log_lik == pytest.approx(kf.log_likelihood, rel=1e-10, abs=1e-10)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"target": "up"}, "target must be one of"),
+    ({"lane_width": -1.0}, "lane_width must be >= 0; got -1.0"),
+    ({"stiffness": 0.0}, "stiffness must be > 0; got 0.0"),
+    ({"damping": -0.5}, "damping must be >= 0; got -0.5"),
+    ({"centre": float("nan")}, "centre"),
+])
+def test_bad_arguments_name_the_value(kwargs, message):
+    args = {"target": "left", "lane_width": 3.5, "stiffness": 1.0, "damping": 1.0} | kwargs
+    with pytest.raises(ValueError, match=message):
+        LaneTarget(**args)
+
+
+# -- the gain fit ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_fit_recovers_the_gains_of_noiseless_model_trajectories(seed):
+    rng = np.random.default_rng(seed)
+    k_y, k_v, dt = rng.uniform(0.2, 6.0), rng.uniform(0.5, 5.0), 0.1
+    offsets, ys = [], []
+    for _ in range(4):
+        target = rng.choice(["left", "right"])
+        model = LaneTarget(str(target), WIDTH, k_y, k_v)
+        path = simulate(model.params, np.array([0.0, 25.0, 0.0, rng.normal(0, 0.1)]), 60, dt)
+        ys.append(path[:, 2])
+        offsets.append(path[:, 2] - model.offset)
+    fit = fit_gains(offsets, ys, dt)
+    np.testing.assert_allclose(fit[:2], [k_y, k_v], rtol=1e-8)
+    assert fit[2] < 1e-8
+
+
+def test_fit_rejects_too_few_samples_and_mismatched_shapes():
+    with pytest.raises(ValueError, match="at least 3 acceleration samples"):
+        fit_gains([np.zeros(3)], [np.zeros(3)], 0.1)
+    with pytest.raises(ValueError, match="equal shapes"):
+        fit_gains([np.zeros(5)], [np.zeros(6)], 0.1)
+
+
+# -- filter restarts ------------------------------------------------------------------------------
+
+
+def three_track_bank(rng) -> MMAEBank:
+    """Three tracks whose three filters have drifted apart over a few random measurements."""
+    models = lane_target_models(WIDTH, 1.0, 1.5)
+    x0 = rng.normal(0, 1, (3, 4)) + np.array([0, 25, 0, 0])
+    bank = MMAEBank(models, 0.1, 1e-3 * np.eye(4), 0.01 * np.eye(2), x0,
+                    helpers.random_spd(rng, 4, 1.0), n_tracks=3)
+    for k in range(5):
+        bank.step(rng.normal(0, 0.5, (3, 2)) + np.array([2.5 * k, 0]))
+    bank.set_log_weights(np.log(rng.dirichlet(np.ones(3), 3)))
+    return bank
+
+
+def test_restart_sets_chosen_filters_to_the_combined_estimate_only():
+    rng = np.random.default_rng(3)
+    bank = three_track_bank(rng)
+    before_x, before_P = bank.model_x.copy(), bank.model_P.copy()
+    want_x, want_P = combine(bank.weights, before_x, before_P)
+    mask = np.array([[True, False, True], [False, False, False], [False, True, False]])
+    bank.restart_models(mask)
+    for i, j in np.ndindex(3, 3):
+        if mask[i, j]:
+            np.testing.assert_allclose(bank.model_x[i, j], want_x[i], atol=1e-14)
+            np.testing.assert_allclose(bank.model_P[i, j], want_P[i], atol=1e-14)
+        else:
+            np.testing.assert_array_equal(bank.model_x[i, j], before_x[i, j])
+            np.testing.assert_array_equal(bank.model_P[i, j], before_P[i, j])
+    # the combined estimate is recomputed from the restarted filters (eqs 4-5)
+    x, P = combine(bank.weights, bank.model_x, bank.model_P)
+    np.testing.assert_allclose(bank.x, x, atol=1e-13)
+    np.testing.assert_allclose(bank.P, P, atol=1e-13)
+
+
+@pytest.mark.parametrize("mask", [np.ones((3, 2), bool), np.ones((3, 3), int)])
+def test_restart_rejects_a_wrong_mask(mask):
+    bank = three_track_bank(np.random.default_rng(0))
+    with pytest.raises(ValueError, match="mask must be boolean of shape \\(3, 3\\)"):
+        bank.restart_models(mask)
+
+
+# -- the origin-lane rule -------------------------------------------------------------------------
+
+
+def rule_inputs(y, vy, centre, weights, vy_var=0.0):
+    n = len(y)
+    x = np.column_stack([np.zeros(n), np.full(n, 25.0), y, vy])
+    P = np.broadcast_to(np.diag([1.0, 1.0, 0.01, vy_var]), (n, 4, 4)).copy()
+    centres = np.broadcast_to(np.asarray(centre, float)[:, None], (n, 3)).copy()
+    return centres, x, P, np.log(np.asarray(weights, float))
+
+
+def test_birth_anchors_are_the_nearest_lane_centres():
+    rule = LaneReference(WIDTH)
+    x0 = np.array([[0, 25, -1.9, 0], [0, 25, -2.1, 0], [0, 25, 6.5, 0.0]])
+    np.testing.assert_array_equal(rule.birth_anchors(x0), [0.0, -4.0, 8.0])
+
+
+def test_origin_moves_only_once_settled_past_the_boundary():
+    rule = LaneReference(WIDTH, settle_fraction=0.05)
+    # left lane change from 0 towards 4: past the boundary but still moving towards it,
+    # within 0.2 m of the new centre, and not yet past the boundary
+    y, vy = np.array([2.5, 3.85, 1.9]), np.array([0.8, 0.1, 0.8])
+    weights = np.tile([0.01, 0.98, 0.01], (3, 1))
+    centres, log_w, moved = rule.update(*rule_inputs(y, vy, [0, 0, 0], weights))
+    np.testing.assert_array_equal(moved, [False, True, False])
+    np.testing.assert_array_equal(centres[:, 0], [0.0, 4.0, 0.0])
+    w = np.exp(log_w)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(w[1], [1 - 2e-3, 1e-3, 1e-3], atol=1e-12)  # handed to straight
+    np.testing.assert_allclose(w[[0, 2]], weights[[0, 2]], rtol=1e-12)
+
+
+@pytest.mark.parametrize(("vy", "vy_var", "moved"), [
+    (-0.3, 0.01, True),    # turning back, 3 std beyond zero
+    (-0.3, 0.04, False),   # turning back, but within 2 std of zero
+    (0.05, 0.0, False),    # still approaching
+])
+def test_a_vehicle_turning_back_before_settling_has_changed_lanes(vy, vy_var, moved):
+    rule = LaneReference(WIDTH, settle_fraction=0.05, noise_margin=2.0)
+    inputs = rule_inputs(np.array([3.6]), np.array([vy]), [0.0], [[0.01, 0.98, 0.01]], vy_var)
+    assert rule.update(*inputs)[2][0] == moved
+
+
+def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate():
+    rng = np.random.default_rng(1)
+    models = lane_target_models(WIDTH, 1.0, 1.5)
+    x0 = np.array([[0, 25, 3.9, 0.0], [0, 25, 0.1, 0.0]])
+    bank = MMAEBank(models, 0.1, 1e-3 * np.eye(4), 0.01 * np.eye(2), x0,
+                    helpers.random_spd(rng, 4, 0.01), n_tracks=2)
+    bank.step(np.array([[2.5, 3.92], [2.5, 0.08]]))  # the filters drift apart
+    bank.set_log_weights(np.log([[0.01, 0.98, 0.01], [0.98, 0.01, 0.01]]))
+    assert np.ptp(bank.model_x[0], axis=0).max() > 0
+    combined, kept = bank.x.copy(), bank.model_x[1].copy()
+    LaneReference(WIDTH).apply(bank)
+    np.testing.assert_array_equal(bank.starts, [[4.0] * 3, [0.0] * 3])
+    np.testing.assert_allclose(bank.model_x[0], np.broadcast_to(combined[0], (3, 4)), atol=1e-14)
+    assert bank.weights[0].argmax() == 0
+    np.testing.assert_array_equal(bank.model_x[1], kept)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"settle_fraction": 0.5}, "settle_fraction must be in \\(0, 0.5\\); got 0.5"),
+    ({"restart_weight": 0.0}, "restart_weight must be in \\(0, 1\\); got 0.0"),
+    ({"dormant_weight": 1.0}, "dormant_weight must be in \\[0, 1\\); got 1.0"),
+    ({"noise_margin": -1.0}, "noise_margin must be >= 0; got -1.0"),
+])
+def test_rule_rejects_bad_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        LaneReference(WIDTH, **kwargs)
+
+
+# -- the bank variant -----------------------------------------------------------------------------
+
+
+def test_lane_target_variant_is_built_from_the_calibrated_shape_and_anchored_at_lanes():
+    config = ManeuverBankConfig(damping=0.9)
+    tracked = config.build("lane_target", 0.1, WIDTH, LaneChangeShape(80.0, 0.3, 1.2), 0.05)
+    tracked.update(np.array([7, 9]), np.array([[10.0, -4.3], [30.0, 1.7]]))
+    params = tracked.bank.model_params
+    np.testing.assert_array_equal(params[:, :, 4], 0.3)  # calibrated stiffness
+    np.testing.assert_array_equal(params[:, :, 5], 0.9)  # the config's own damping wins
+    np.testing.assert_array_equal(params[0, :, 1], [0.0, WIDTH, -WIDTH])
+    np.testing.assert_array_equal(tracked.bank.starts, [[-4.0] * 3, [0.0] * 3])
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"length": 0.0}, "length must be > 0; got 0.0"),
+    ({"stiffness": -1.0}, "stiffness must be > 0; got -1.0"),
+    ({"damping": -1.0}, "damping must be >= 0; got -1.0"),
+])
+def test_lane_change_shape_rejects_bad_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        LaneChangeShape(**kwargs)
+    with pytest.raises(ValueError, match=message):
+        ManeuverBankConfig(**kwargs)
+
+
+def test_dormant_filters_restart_every_step_when_asked():
+    rng = np.random.default_rng(2)
+    bank = three_track_bank(rng)
+    bank.set_log_weights(np.log([[0.95, 0.04, 0.01], [0.5, 0.3, 0.2], [0.02, 0.97, 0.01]]))
+    before, combined = bank.model_x.copy(), bank.x.copy()
+    LaneReference(WIDTH, dormant_weight=0.05).apply(bank)
+    dormant = np.array([[False, True, True], [False] * 3, [True, False, True]])
+    for i, j in np.ndindex(3, 3):
+        want = combined[i] if dormant[i, j] else before[i, j]
+        np.testing.assert_allclose(bank.model_x[i, j], want, atol=1e-14)
