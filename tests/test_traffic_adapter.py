@@ -145,6 +145,12 @@ def test_runner_writes_tables_deterministically(tmp_path):
     assert (tmp_path / "a" / "variants.png").read_bytes()[:4] == b"\x89PNG"
     summary = pd.read_csv(tmp_path / "a" / "summary.csv")
     assert set(summary["variant"]) == {"paper", "floor", "reanchored", "lane_target"}
+    table = (tmp_path / "a" / "summary.md").read_text().splitlines()
+    every = summary[summary["maneuver"] == "all"]
+    assert len(table) == 2 + len(every)
+    first = every.iloc[0]
+    assert table[2].startswith(f"| {first['setting']} | {first['noise']} | {first['variant']} | "
+                               f"{int(first['events'])} |")
     assert set(summary["noise"]) == {"white_5cm", "white_20cm"}
     tracks = pd.read_csv(tmp_path / "a" / "tracks.csv")
     assert {"vehicle_id", "p_left", "true_state"} <= set(tracks.columns)

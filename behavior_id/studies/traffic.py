@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv
+from behavior_id.atomic_io import write_csv, write_text
 from behavior_id.config_loading import ConfigError, build_from_file
 from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.lane_change_events import lane_change_events
@@ -33,6 +33,7 @@ from behavior_id.core.traffic_metrics import (
     model_of_direction,
 )
 from behavior_id.study_figures import plot_traffic
+from behavior_id.summary_table import markdown
 
 MAIN_VARIANT = "lane_target"
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
@@ -403,7 +404,8 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
         progress: bool = True) -> pd.DataFrame:
     """Run the scenario and write its tables and figures into ``out_dir``.
 
-    Tables: ``events.csv``, ``summary.csv``, ``tracks.csv``, ``confusion.csv``; figures:
+    Tables: ``events.csv``, ``summary.csv`` (and as Markdown, ``summary.md``), ``tracks.csv``,
+    ``confusion.csv``; figures:
     ``lane_change_weights.png`` and ``variants.png``.
 
     Args:
@@ -451,6 +453,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
             .drop(columns="seed").reset_index())
     write_csv(events, out / "events.csv")
     write_csv(summary, out / "summary.csv")
+    write_text(markdown(summary), out / "summary.md")
     write_csv(conf, out / "confusion.csv")
     if track_tables:
         write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")

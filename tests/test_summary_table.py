@@ -1,0 +1,20 @@
+"""The Markdown summary table."""
+
+import numpy as np
+import pandas as pd
+
+from behavior_id.summary_table import markdown
+
+
+def test_rows_numbers_and_missing_values():
+    row = {"setting": "realistic", "noise": "white_5cm", "variant": "lane_target", "events": 87,
+           "identified_pct": 98.85, "before_crossing_pct": 97.7, "median_latency_s": 0.5,
+           "p10_latency_s": 0.25, "p90_latency_s": np.nan, "within_0.5s_pct": 60.0,
+           "within_1s_pct": 80.44, "misclassified_pct": 0.0,
+           "false_alarms_per_vehicle_min": 0.0412}
+    frame = pd.DataFrame([row | {"maneuver": "all"}, row | {"maneuver": "left"}])
+    lines = markdown(frame).splitlines()
+    assert len(lines) == 3
+    assert lines[2] == ("| realistic | white_5cm | lane_target | 87 | 99 | 98 | 0.5 [0.25, –] | "
+                        "60 | 80 | 0 | 0.04 |")
+    assert len(markdown(frame, "left").splitlines()) == 3
