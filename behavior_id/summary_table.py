@@ -17,7 +17,7 @@ COLUMNS = ("setting", "noise", "bank", "events", "identified %", "before crossin
 
 def _number(value: float, digits: int = 2) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "–"
+        return "\u2013"  # an en dash for "none"
     text = f"{value:.{digits}f}"
     return text.rstrip("0").rstrip(".") if "." in text else text
 

@@ -301,3 +301,43 @@ def test_dormant_filters_restart_every_step_when_asked():
     for i, j in np.ndindex(3, 3):
         want = combined[i] if dormant[i, j] else before[i, j]
         np.testing.assert_allclose(bank.model_x[i, j], want, atol=1e-14)
+
+
+# -- longitudinal acceleration (the ego's brake and accelerate candidates) ----------------------
+
+
+@pytest.mark.parametrize("acceleration", [-6.0, 2.0])
+def test_acceleration_closed_form_and_stop_at_zero_speed(acceleration):
+    model = LaneTarget("straight", WIDTH, 1.0, 1.0, acceleration=acceleration)
+    path = simulate(model.params, np.array([0.0, 20.0, 0.0, 0.0]), 60, 0.1)
+    k = np.arange(61)
+    speed = np.maximum(20.0 + acceleration * 0.1 * k, 0.0)
+    np.testing.assert_allclose(path[:, 1], speed, atol=1e-12)
+    # x_{k+1} = x_k + vx_k T: the position is the left Riemann sum of the speed
+    np.testing.assert_allclose(path[1:, 0], np.cumsum(speed[:-1]) * 0.1, atol=1e-10)
+    assert np.all(np.diff(path[:, 0]) >= 0)  # braking never reverses
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_ekf_predict_with_acceleration_equals_filterpy(seed):
+    rng = np.random.default_rng(seed)
+    model = LaneTarget("left", WIDTH, 0.3, 1.0, acceleration=-6.0)
+    dt = 0.1
+    F, g = affine_form(model, dt)
+    g[1] = model.acceleration * dt
+    Q, P0 = helpers.random_spd(rng, 4, 1e-2), helpers.random_spd(rng, 4, 1.0)
+    kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=1)
+    kf.F, kf.B, kf.Q = F, g[:, None], Q
+    kf.x, kf.P = np.array([0.0, 12.0 + rng.uniform(), 0.0, 0.0]), P0.copy()
+    x, P = kf.x.copy(), P0.copy()
+    for _ in range(19):  # the speed stays positive: 12 m/s at 6 m/s^2 lasts 2 s
+        x, P = kalman.predict(x, P, model.params, Q, dt)
+        kf.predict(u=np.array([1.0]))
+        np.testing.assert_allclose(x, kf.x, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(P, kf.P, rtol=1e-10, atol=1e-10)
+    for _ in range(20):  # stopped: vx' = 0 and d vx' / d vx = 0
+        x, P = kalman.predict(x, P, model.params, Q, dt)
+    F_stop = F.copy()
+    F_stop[1, 1] = 0.0
+    np.testing.assert_allclose(model.jacobian(x, dt), F_stop, atol=1e-14)
+    assert x[1] == 0.0

@@ -15,6 +15,6 @@ def test_rows_numbers_and_missing_values():
     frame = pd.DataFrame([row | {"maneuver": "all"}, row | {"maneuver": "left"}])
     lines = markdown(frame).splitlines()
     assert len(lines) == 3
-    assert lines[2] == ("| realistic | white_5cm | lane_target | 87 | 99 | 98 | 0.5 [0.25, –] | "
-                        "60 | 80 | 0 | 0.04 |")
+    assert lines[2] == ("| realistic | white_5cm | lane_target | 87 | 99 | 98 | "
+                        "0.5 [0.25, \u2013] | 60 | 80 | 0 | 0.04 |")
     assert len(markdown(frame, "left").splitlines()) == 3

@@ -17,7 +17,12 @@ from numba import njit
 
 from behavior_id.core import argument_checks as check
 from behavior_id.core.batching import broadcast_flat
-from behavior_id.core.motion_model import N_PARAMS, lateral_row, lateral_velocity_next
+from behavior_id.core.motion_model import (
+    N_PARAMS,
+    lateral_row,
+    lateral_velocity_next,
+    speed_next,
+)
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -35,12 +40,12 @@ LOG_2PI = math.log(2.0 * math.pi)
 def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     """EKF predict of ``N`` filters: ``x- = f(x)``, ``P- = F P F' + Q``, ``F = df/dx`` at x.
 
-    ``F = [[1, T, 0, 0], [0, 1, 0, 0], [0, 0, 1, T], [a, b, c, d]]`` for every model of the family
+    ``F = [[1, T, 0, 0], [0, e, 0, 0], [0, 0, 1, T], [a, b, c, d]]`` for every model of the family
     (:mod:`.motion_model`), so ``F P F'`` is written out in scalars. ``P`` is taken as symmetric
     (its upper triangle is read) and ``Q`` is symmetrised.
 
     Args:
-        x, P, p: (N, 4), (N, 4, 4), (N, 6).
+        x, P, p: (N, 4), (N, 4, 4), (N, 7).
         Q: (K, 4, 4); filter i uses ``Q[i % K]``.
         dt: Sampling time [s].
         x_out, P_out: Outputs (N, 4), (N, 4, 4); must not alias the inputs.
@@ -53,7 +58,8 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
         px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         a, b, c, d = lateral_row(mode, amp, length, start, k_y, k_v, px, vx, dt)  # last row of F
         x_out[i, 0] = px + vx * dt  # x- = f(x)
-        x_out[i, 1] = vx
+        v_next, e = speed_next(p[i, 6], vx, dt)  # vx- = vx + a_x T; e = d vx- / d vx
+        x_out[i, 1] = v_next
         x_out[i, 2] = py + vy * dt
         x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, k_y, k_v, px, vx, py, vy, dt)
         p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
@@ -61,7 +67,7 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
         p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
         # M = F P
         m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
-        m10, m11, m12, m13 = p01, p11, p12, p13
+        m10, m11, m12, m13 = e * p01, e * p11, e * p12, e * p13
         m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
         m30 = a * p00 + b * p01 + c * p02 + d * p03
         m31 = a * p01 + b * p11 + c * p12 + d * p13
@@ -69,10 +75,10 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
         m33 = a * p03 + b * p13 + c * p23 + d * p33
         # P- = M F' + Q (upper triangle, mirrored)
         P_out[i, 0, 0] = m00 + dt * m01 + Q[q, 0, 0]
-        P_out[i, 1, 1] = m11 + Q[q, 1, 1]
+        P_out[i, 1, 1] = e * m11 + Q[q, 1, 1]
         P_out[i, 2, 2] = m22 + dt * m23 + Q[q, 2, 2]
         P_out[i, 3, 3] = a * m30 + b * m31 + c * m32 + d * m33 + Q[q, 3, 3]
-        P_out[i, 0, 1] = P_out[i, 1, 0] = m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
+        P_out[i, 0, 1] = P_out[i, 1, 0] = e * m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
         P_out[i, 0, 2] = P_out[i, 2, 0] = m02 + dt * m03 + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
         P_out[i, 0, 3] = P_out[i, 3, 0] = (a * m00 + b * m01 + c * m02 + d * m03
                                            + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0]))
@@ -185,7 +191,7 @@ def predict(
     Args:
         x: Means ``(..., 4)``.
         P: Covariances ``(..., 4, 4)``.
-        params: Packed model parameters ``(..., 6)``.
+        params: Packed model parameters ``(..., 7)``.
         Q: Process noise covariances ``(..., 4, 4)``.
         dt: Sampling time T [s].
 

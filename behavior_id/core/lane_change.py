@@ -57,8 +57,8 @@ class SinusoidalLaneChange(MotionModel):
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(mode, A, L, start, 0, 0)`` with signed amplitude ``A = +-w``."""
+        """Packed parameters ``(mode, A, L, start, 0, 0, 0)`` with signed amplitude ``A = +-w``."""
         mode = SINUSOID if self.jacobian_form == "exact" else SINUSOID_PRINTED
         amplitude = self.lane_width if self.direction == "left" else -self.lane_width
         return np.array([mode, float(amplitude), float(self.length), float(self.start),
-                         0.0, 0.0])
+                         0.0, 0.0, 0.0])

@@ -39,6 +39,8 @@ class LaneTarget(MotionModel):
         stiffness: Lateral position gain k_y [1/s^2], > 0.
         damping: Lateral velocity gain k_v [1/s], >= 0.
         centre: Origin lane's centre y [m].
+        acceleration: Longitudinal acceleration a_x [m/s^2] (0 for the estimator's models;
+            the ego's candidate maneuvers brake and accelerate use it, stopping at zero speed).
     """
 
     target: str
@@ -46,6 +48,7 @@ class LaneTarget(MotionModel):
     stiffness: float
     damping: float
     centre: float = 0.0
+    acceleration: float = 0.0
 
     def __post_init__(self) -> None:
         if self.target not in TARGETS:
@@ -57,6 +60,7 @@ class LaneTarget(MotionModel):
         if real_number("damping", self.damping) < 0.0:
             raise ValueError(f"damping must be >= 0; got {self.damping!r}")
         real_number("centre", self.centre)
+        real_number("acceleration", self.acceleration)
 
     @property
     def name(self) -> str:  # type: ignore[override]
@@ -70,9 +74,9 @@ class LaneTarget(MotionModel):
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(LANE_TARGET, offset, 1, centre, k_y, k_v)``."""
+        """Packed parameters ``(LANE_TARGET, offset, 1, centre, k_y, k_v, a_x)``."""
         return np.array([LANE_TARGET, self.offset, 1.0, float(self.centre),
-                         float(self.stiffness), float(self.damping)])
+                         float(self.stiffness), float(self.damping), float(self.acceleration)])
 
 
 def fit_gains(offset: np.ndarray, y: np.ndarray, dt: float) -> tuple[float, float, float]:

@@ -287,7 +287,7 @@ class MMAEBank:
 
     @property
     def model_params(self) -> np.ndarray:
-        """Packed model parameters per track and model ``(n, M, 6)``."""
+        """Packed model parameters per track and model ``(n, M, 7)``."""
         return _readonly(self._params)
 
     # -- reading --------------------------------------------------------------------------------

@@ -4,11 +4,13 @@ State ``(x, vx, y, vy)`` in the ISO 8855 road frame: ``x`` [m] along the lane, `
 left, velocities in [m/s]. Every model of the family shares
 
     x_{k+1}  = x_k + vx_k T
-    vx_{k+1} = vx_k
+    vx_{k+1} = vx_k + a_x T      (a_x = 0 for the estimator's models)
     y_{k+1}  = y_k + vy_k T
 
-and differs only in the lateral velocity, chosen by a packed parameter vector
-``(mode, amplitude, length, start, stiffness, damping)``:
+(with an acceleration ``a_x != 0`` the speed stops at zero: ``vx_{k+1} = max(vx_k + a_x T, 0)``,
+which only the ego's candidate maneuvers brake and accelerate use), and differs in the lateral
+velocity, chosen by a packed parameter vector
+``(mode, amplitude, length, start, stiffness, damping, acceleration)``:
 
 * ``mode = CARRY`` (constant velocity): ``vy_{k+1} = vy_k``.
 * ``mode = SINUSOID`` or ``SINUSOID_PRINTED`` (sinusoidal lane change, paper eqs (6)-(10)):
@@ -29,9 +31,10 @@ and differs only in the lateral velocity, chosen by a packed parameter vector
   k_v y'`` of a proportional lane-keeping controller (highway-env's has ``k_y = 1 / (tau_lat
   tau_head)`` and ``k_v = 1 / tau_head``). Its Jacobian row is ``(0, 0, -T k_y, 1 - T k_v)``.
 
-The Jacobian has the form ``[[1, T, 0, 0], [0, 1, 0, 0], [0, 0, 1, T], [a, b, c, d]]``: only the
-last row differs between models. ``SINUSOID`` uses the exact derivative (theta = pi (x_{k+1} -
-start) / L):
+The Jacobian has the form ``[[1, T, 0, 0], [0, e, 0, 0], [0, 0, 1, T], [a, b, c, d]]``, with
+``e = 0`` once braking has stopped the vehicle and ``e = 1`` otherwise: only the last row
+differs between the estimator's models. ``SINUSOID`` uses the exact derivative
+(theta = pi (x_{k+1} - start) / L):
 
     a = (A / 2) (pi / L)^2 vx_k cos(theta)
     b = A pi / (2 L) * (sin(theta) + (pi vx_k T / L) cos(theta))
@@ -57,12 +60,24 @@ SINUSOID = 1.0
 SINUSOID_PRINTED = 2.0
 LANE_TARGET = 3.0
 
-#: Length of the packed parameter vector ``(mode, amplitude, length, start, stiffness, damping)``.
-N_PARAMS = 6
+#: Length of the packed parameter vector
+#: ``(mode, amplitude, length, start, stiffness, damping, acceleration)``.
+N_PARAMS = 7
 
 
 # The compiled helpers take scalars only: passing arrays between compiled functions costs
 # reference-count updates on every call, which tripled the cost per filter.
+
+
+@njit(cache=True)
+def speed_next(acceleration: float, vx: float, dt: float) -> tuple[float, float]:
+    """Next speed ``vx_{k+1}`` [m/s] and its derivative ``e = d vx_{k+1} / d vx_k``."""
+    if acceleration == 0.0:
+        return vx, 1.0
+    v = vx + acceleration * dt  # vx' = vx + a T, stopping at zero
+    if v < 0.0:
+        return 0.0, 0.0
+    return v, 1.0
 
 
 @njit(cache=True)
@@ -111,7 +126,7 @@ def transition_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) 
     for i in range(x.shape[0]):
         px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
         out[i, 0] = px + vx * dt  # x_{k+1} = x_k + vx_k T
-        out[i, 1] = vx  # vx_{k+1} = vx_k
+        out[i, 1] = speed_next(p[i, 6], vx, dt)[0]  # vx_{k+1} = vx_k + a_x T
         out[i, 2] = py + vy * dt  # y_{k+1} = y_k + vy_k T
         out[i, 3] = lateral_velocity_next(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5],
                                           px, vx, py, vy, dt)
@@ -124,7 +139,7 @@ def jacobian_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) ->
         out[i] = 0.0
         out[i, 0, 0] = 1.0
         out[i, 0, 1] = dt
-        out[i, 1, 1] = 1.0
+        out[i, 1, 1] = speed_next(p[i, 6], x[i, 1], dt)[1]
         out[i, 2, 2] = 1.0
         out[i, 2, 3] = dt
         a, b, c, d = lateral_row(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5], x[i, 0],
@@ -140,7 +155,7 @@ def transition(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)`` as ``(x [m], vx [m/s], y [m], vy [m/s])``.
-        params: Packed model parameters ``(..., 6)``.
+        params: Packed model parameters ``(..., 7)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -159,7 +174,7 @@ def jacobian(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)``.
-        params: Packed model parameters ``(..., 6)``.
+        params: Packed model parameters ``(..., 7)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -186,7 +201,8 @@ class MotionModel:
     def params(self) -> np.ndarray:
         """Packed parameters of the model.
 
-        ``(mode, amplitude [m], length [m], start [m], stiffness [1/s^2], damping [1/s])``.
+        ``(mode, amplitude [m], length [m], start [m], stiffness [1/s^2], damping [1/s],
+        acceleration [m/s^2])``.
         """
         raise NotImplementedError
 

@@ -1,0 +1,107 @@
+"""Behavior-conditioned trajectory prediction: every model's Gaussian over a horizon.
+
+Each model of a vehicle's bank is propagated forward with its own motion model, the EKF
+predict without updates:
+
+    x_{t+1} = f_j(x_t),    P_{t+1} = F_j P_t F_j' + Q_j,
+
+so that at every horizon time the vehicle's future state is the Gaussian mixture
+``sum_j w_j N(x_j(t), P_j(t))`` with the bank's current weights ``w_j`` (its moments are eqs
+(4)-(5)). The prediction step may differ from the bank's sampling time; the process noise per
+step is then scaled by ``step / dt``, which is exact for the white-noise part of a random walk
+and an assumption otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from behavior_id.core import kalman
+from behavior_id.core.argument_checks import positive_scalar
+from behavior_id.core.mixture import combine
+from behavior_id.core.mmae_bank import MMAEBank
+
+#: Default horizon [s].
+HORIZON = 5.0
+POSITION = [0, 2]
+
+
+def propagate(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, dt: float,
+              steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Repeated EKF predicts, broadcast over leading axes.
+
+    Args:
+        x: States ``(..., 4)``.
+        P: Covariances ``(..., 4, 4)``.
+        params: Packed model parameters ``(..., 7)``.
+        Q: Process noise per step ``(..., 4, 4)``.
+        dt: Step [s].
+        steps: Number of steps H >= 1.
+
+    Returns:
+        Means ``(..., H, 4)`` and covariances ``(..., H, 4, 4)`` at ``dt, 2 dt, ..., H dt``.
+    """
+    if not isinstance(steps, int | np.integer) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
+    means, covs = [], []
+    for _ in range(int(steps)):
+        x, P = kalman.predict(x, P, params, Q, dt)  # x = f(x), P = F P F' + Q
+        means.append(x)
+        covs.append(P)
+    return np.stack(means, axis=-2), np.stack(covs, axis=-3)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted Gaussians of ``n`` vehicles under ``M`` models at ``H`` horizon times.
+
+    Attributes:
+        times: Horizon times ``(H,)`` [s] after now.
+        weights: Model weights ``(n, M)``.
+        means: ``(n, M, H, 4)``.
+        covs: ``(n, M, H, 4, 4)``.
+    """
+
+    times: np.ndarray
+    weights: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+
+    def mixture(self) -> tuple[np.ndarray, np.ndarray]:
+        """Moments of each vehicle's mixture at each time: ``(n, H, 4)``, ``(n, H, 4, 4)``."""
+        w = np.broadcast_to(self.weights[:, None, :], (*self.weights.shape[:1],
+                                                        len(self.times), self.weights.shape[1]))
+        return combine(w, np.moveaxis(self.means, 1, 2), np.moveaxis(self.covs, 1, 2))
+
+    def positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position means ``(n, M, H, 2)`` and covariances ``(n, M, H, 2, 2)`` [m, m^2]."""
+        return (self.means[..., POSITION],
+                self.covs[..., POSITION, :][..., POSITION])
+
+
+def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = None
+                 ) -> Prediction:
+    """Propagate every model of every track of a bank over the horizon.
+
+    Args:
+        bank: The bank (its current posterior is the starting point).
+        horizon: Prediction horizon [s].
+        step: Prediction step [s]; default the bank's sampling time.
+
+    Returns:
+        The prediction.
+
+    Raises:
+        ValueError: If the horizon or the step is not positive, or the step exceeds the
+            horizon.
+    """
+    horizon = positive_scalar("horizon", horizon)
+    step = bank.dt if step is None else positive_scalar("step", step)
+    if step > horizon:
+        raise ValueError(f"step must not exceed the horizon ({horizon!r} s); got {step!r}")
+    steps = round(horizon / step)
+    Q = bank.Q * (step / bank.dt)  # noise per prediction step
+    means, covs = propagate(bank.model_x, bank.model_P, bank.model_params, Q, step, steps)
+    return Prediction(step * np.arange(1, steps + 1), bank.weights, means, covs)
