@@ -1,0 +1,84 @@
+"""Surrogate safety metrics against closed forms on constructed cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from behavior_id.core.risk_metrics import (
+    distance_to_collision,
+    time_headway,
+    time_to_collision,
+    time_to_react,
+)
+
+CAR = np.array([5.0, 2.0])  # length, width [m]
+
+
+def state(x, vx, y=0.0, vy=0.0):
+    return np.array([x, vx, y, vy])
+
+
+@pytest.mark.parametrize(("ego", "other", "ttc"), [
+    (state(0, 30), state(55, 20), (55 - 5) / 10),          # closing on a leader
+    (state(0, 20), state(-35, 30), (35 - 5) / 10),         # a follower closing in
+    (state(0, 20), state(55, 30), np.inf),                 # the leader pulls away
+    (state(0, 30), state(55, 20, y=2.5), np.inf),          # no lateral overlap (2.5 > 2)
+    (state(0, 30), state(55, 20, y=1.9), 5.0),             # overlap by 0.1 m
+    (state(0, 30), state(4.0, 20), 0.0),                   # already touching
+])
+def test_ttc_closed_form(ego, other, ttc):
+    assert time_to_collision(ego, other, CAR, CAR) == pytest.approx(ttc)
+
+
+def test_headway_and_distance_to_collision():
+    ego, leader = state(0, 25), state(55, 25)
+    assert time_headway(ego, leader, CAR, CAR) == pytest.approx(50 / 25)
+    assert distance_to_collision(ego, leader, CAR, CAR) == np.inf  # same speed: no course
+    assert distance_to_collision(ego, state(55, 20), CAR, CAR) == pytest.approx(50.0)
+    assert time_headway(ego, state(-30, 25), CAR, CAR) == np.inf  # a follower is no leader
+
+
+def test_batched_over_pairs():
+    ego = np.broadcast_to(state(0, 30), (3, 4))
+    others = np.stack([state(55, 20), state(55, 40), state(105, 20)])
+    np.testing.assert_allclose(time_to_collision(ego, others, CAR, CAR), [5.0, np.inf, 10.0])
+
+
+def test_time_to_react_by_braking_closed_form():
+    # gap 50 m, closing 10 m/s, b = 5 m/s^2: needs 10 m, so (50 - 10) / 10 = 4 s
+    ttr = time_to_react(state(0, 30), state(55, 20), CAR, CAR, 5.0, 3.0, free_lane=False)
+    assert ttr == pytest.approx(4.0)
+
+
+def test_time_to_react_by_steering_when_braking_is_too_late():
+    # gap 5 m, closing 20 m/s: braking needs 40 m; steering 2 m at 4 m/s^2 takes 1 s
+    ego, other = state(0, 30), state(10, 10)
+    brake_only = time_to_react(ego, other, CAR, CAR, 5.0, 4.0, free_lane=False)
+    assert brake_only == pytest.approx((5 - 400 / 10) / 20)
+    with_lane = time_to_react(ego, other, CAR, CAR, 5.0, 4.0, free_lane=True)
+    assert with_lane == pytest.approx(0.25 - 1.0)  # TTC 0.25 s - 1 s: inevitable
+    far = time_to_react(state(0, 30), state(105, 10), CAR, CAR, 5.0, 4.0, free_lane=True)
+    assert far == pytest.approx(max((100 - 40) / 20, 5.0 - 1.0))
+
+
+def test_time_to_react_off_course_is_infinite_and_follower_needs_a_lane():
+    assert time_to_react(state(0, 20), state(55, 30), CAR, CAR, 5, 3, False) == np.inf
+    follower = time_to_react(state(0, 20), state(-35, 30), CAR, CAR, 5, 3, False)
+    assert follower == -np.inf  # braking does not help against a follower
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"ego": np.zeros(3)}, "ego must have shape \\(..., 4\\)"),
+    ({"other_size": np.array([5.0, np.nan])}, "other_size must be finite"),
+])
+def test_bad_input_names_the_argument(kwargs, message):
+    args = {"ego": state(0, 30), "other": state(55, 20), "ego_size": CAR,
+            "other_size": CAR} | kwargs
+    with pytest.raises(ValueError, match=message):
+        time_to_collision(**args)
+
+
+def test_bad_limits():
+    with pytest.raises(ValueError, match="max_braking must be a finite number > 0; got 0"):
+        time_to_react(state(0, 30), state(55, 20), CAR, CAR, 0, 3.0, False)
