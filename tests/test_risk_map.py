@@ -1,0 +1,88 @@
+"""The risk map: candidates, the mixture of rectangle probabilities, and a constructed case."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from behavior_id.core.collision_probability import rectangle_probability
+from behavior_id.core.maneuver_bank import lane_target_models
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.prediction import predict_bank
+from behavior_id.core.risk_map import (
+    ACTIONS,
+    EgoLimits,
+    candidate_models,
+    collision_probability,
+    predict_candidates,
+    time_to_conflict,
+)
+
+DT, WIDTH, K_Y, K_V = 0.1, 4.0, 0.33, 1.0
+Q = np.diag([1e-3, 0.1, 1e-4, 1e-3])
+
+
+def others_bank(states, weights, q=Q):
+    bank = MMAEBank(lane_target_models(WIDTH, K_Y, K_V), DT, q, 0.0025 * np.eye(2),
+                    np.asarray(states, float), np.diag([0.01, 0.1, 0.01, 0.01]),
+                    n_tracks=len(states))
+    bank.set_log_weights(np.log(np.asarray(weights, float)))
+    return bank
+
+
+def test_candidates_follow_the_meta_action_order():
+    models = candidate_models(EgoLimits(acceleration=2.0, braking=3.0), WIDTH, -4.0, K_Y, K_V)
+    assert [m.target for m in models] == ["left", "straight", "right", "straight", "straight"]
+    assert [m.acceleration for m in models] == [0.0, 0.0, 0.0, 2.0, -3.0]
+    assert all(m.centre == -4.0 for m in models)
+    assert ACTIONS == ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
+
+
+def test_probability_is_the_weighted_mixture_of_rectangle_probabilities():
+    rng = np.random.default_rng(0)
+    bank = others_bank(rng.normal(0, 1, (2, 4)) + np.array([[30, 20, 0, 0], [-20, 28, -4, 0]]),
+                       [[0.6, 0.3, 0.1], [0.2, 0.2, 0.6]])
+    pred = predict_bank(bank, horizon=1.0, step=0.25)
+    models = candidate_models(EgoLimits(), WIDTH, 0.0, K_Y, K_V)
+    em, ec = predict_candidates(np.array([0, 25, 0, 0.0]), 0.01 * np.eye(4), models, Q * 2.5,
+                                0.25, 4)
+    p = collision_probability(em, ec, pred, np.array([5.0, 2.0]))
+    assert p.shape == (5, 2, 4)
+    pos, cov = pred.positions()
+    for c, i, t in np.ndindex(5, 2, 4):
+        want = sum(pred.weights[i, j] * rectangle_probability(
+            pos[i, j, t] - em[c, t, [0, 2]],
+            cov[i, j, t] + ec[c, t][np.ix_([0, 2], [0, 2])], [5.0, 2.0]) for j in range(3))
+        assert p[c, i, t] == pytest.approx(want, abs=1e-12)
+
+
+def test_stopped_vehicle_ahead_is_a_conflict_for_keeping_the_lane_not_for_leaving_it():
+    bank = others_bank([[120.0, 0.0, 0.0, 0.0]], [[0.98, 0.01, 0.01]], q=Q / 100)
+    pred = predict_bank(bank, horizon=5.0, step=0.1)
+    models = candidate_models(EgoLimits(), WIDTH, 0.0, K_Y, K_V)
+    em, ec = predict_candidates(np.array([0, 25, 0, 0.0]), 1e-4 * np.eye(4), models, Q / 100,
+                                0.1, 50)
+    p = collision_probability(em, ec, pred, np.array([5.0, 2.0]))[:, 0]  # (C, H)
+    worst = p.max(axis=-1)
+    idle, left, slower = ACTIONS.index("IDLE"), ACTIONS.index("LANE_LEFT"), ACTIONS.index(
+        "SLOWER")
+    assert worst[idle] > 0.8
+    assert worst[left] < 0.05
+    ttc = time_to_conflict(p, pred.times, 0.05)
+    # keeping the lane at 25 m/s: bumpers meet after (120 - 5) / 25 = 4.6 s, by when a lane
+    # change to the left has moved the ego more than the 2 m of overlap aside
+    assert ttc[idle] == pytest.approx(4.6, abs=0.25)
+    assert ttc[slower] > ttc[idle]  # braking at 3 m/s^2 delays the conflict
+
+
+def test_time_to_conflict():
+    p = np.array([[0.0, 0.02, 0.2, 0.1], [0.0, 0.0, 0.0, 0.01]])
+    np.testing.assert_array_equal(time_to_conflict(p, np.array([0.5, 1, 1.5, 2]), 0.05),
+                                  [1.5, np.inf])
+    with pytest.raises(ValueError, match="p_min must be in \\(0, 1\\); got 0"):
+        time_to_conflict(p, np.arange(4), 0)
+
+
+def test_limits_reject_bad_values():
+    with pytest.raises(ValueError, match=r"braking must be a finite number > 0; got -3\.0"):
+        EgoLimits(braking=-3.0)
