@@ -23,7 +23,7 @@ FAST = {"simulation_frequency": 10, "policy_frequency": 10}
 def highway_rows() -> pd.DataFrame:
     env = make_env("highway-v0", {"lanes_count": 4, "vehicles_count": 30},
                    {**FAST, "other_vehicles_type": lane_change_vehicle(0.6, 0.2)})
-    return pd.DataFrame(record_episode(env, 1, 250, 200.0))
+    return pd.DataFrame(record_episode(env, 1, 250, 200.0)[0])
 
 
 def test_road_frame_is_iso_8855(highway_rows):
@@ -54,7 +54,7 @@ def test_slow_lane_change_class_lasts_longer():
     for name, taus in {"fast": (0.6, 0.2), "slow": (3.0, 1.0)}.items():
         env = make_env("highway-v0", {"vehicles_count": 40},
                        {**FAST, "other_vehicles_type": lane_change_vehicle(*taus)})
-        recorded = pd.DataFrame(record_episode(env, 0, 300, 300.0))
+        recorded = pd.DataFrame(record_episode(env, 0, 300, 300.0)[0])
         events = traffic.events_of(recorded.sort_values(["vehicle", "step"]), 4.0, 0)
         done = events[~events["aborted"]]
         rows[name] = np.median(done["end"] - done["onset"]) / 10

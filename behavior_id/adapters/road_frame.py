@@ -51,6 +51,17 @@ class RoadFrame:
         return s + dx, y + dy
 
 
+def velocity(network: Any, vehicle: Any) -> tuple[float, float]:
+    """Road-frame velocity ``(vx, vy)`` [m/s] of a vehicle: along its segment's lane 0, and to
+    the left (highway-env's lateral axis points right, so ``vy = -v sin(psi - h)``)."""
+    edge = vehicle.lane_index[:2]
+    lane = network.get_lane((edge[0], edge[1], 0))
+    s, _ = lane.local_coordinates(vehicle.position)
+    delta = float(vehicle.heading) - float(lane.heading_at(s))
+    speed = float(vehicle.speed)
+    return speed * float(np.cos(delta)), -speed * float(np.sin(delta))
+
+
 def lane_truth(network: Any, vehicle: Any) -> tuple[int, int, int, float]:
     """A vehicle's lane truth: ``(lane, target, side, target_offset)``.
 

@@ -15,7 +15,7 @@ import highway_env  # noqa: F401 - registers the highway-env environments
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
-from behavior_id.adapters.road_frame import RoadFrame, lane_truth
+from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
 
 TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed")
 
@@ -82,6 +82,15 @@ def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) ->
                     world_xy=table[:, 8:10])
 
 
+def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:
+    """The ego's own state: ``(id, x, y, vx, vy, lane, target, side, target_offset, speed)``,
+    road frame (the ego knows itself; no measurement noise)."""
+    ego = env.vehicle
+    vid = ids.of(ego)
+    return (vid, *frame.coordinates(vid, ego), *velocity(env.road.network, ego),
+            *lane_truth(env.road.network, ego), float(ego.speed))
+
+
 def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None
              ) -> gym.Env:
     """Create a highway-env environment, rejecting ``config`` keys it does not know.
@@ -119,8 +128,8 @@ def _ego_drives_itself(env: Any) -> None:
 
 
 def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
-                   ) -> dict[str, np.ndarray]:
-    """Run one episode and record what the ego's sensor sees.
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Run one episode and record what the ego's sensor sees, and the ego itself.
 
     The ego is only the sensor's carrier here: it drives itself with highway-env's IDM/MOBIL
     model like the other vehicles (an ego that only keeps its lane is hit by merging and
@@ -134,7 +143,9 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
 
     Returns:
         Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y`` and the
-        :data:`TRUTH_FIELDS`, one row per step and vehicle in range.
+        :data:`TRUTH_FIELDS`, one row per step and vehicle in range; and the ego's own arrays,
+        one row per step: ``step``, ``vehicle``, ``x``, ``y``, ``vx``, ``vy`` and the truth
+        fields.
     """
     env.reset(seed=seed)
     unwrapped = env.unwrapped
@@ -143,9 +154,11 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
     for vehicle in unwrapped.road.vehicles:
         ids.of(vehicle)
     snapshots = [observe(unwrapped, frame, ids, sensor_range)]
+    egos = [ego_row(unwrapped, frame, ids)]
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(None)  # the ego acts on its own
         snapshots.append(observe(unwrapped, frame, ids, sensor_range))
+        egos.append(ego_row(unwrapped, frame, ids))
         if terminated or truncated:
             break
     out = {"step": np.concatenate([np.full(len(s.ids), k) for k, s in enumerate(snapshots)]),
@@ -156,4 +169,8 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
            "world_y": np.concatenate([s.world_xy[:, 1] for s in snapshots])}
     for name in TRUTH_FIELDS:
         out[name] = np.concatenate([s.truth[name] for s in snapshots])
-    return out
+    ego = np.array(egos, dtype=np.float64)
+    own = {"step": np.arange(len(egos)), "vehicle": ego[:, 0].astype(np.int64),
+           "x": ego[:, 1], "y": ego[:, 2], "vx": ego[:, 3], "vy": ego[:, 4],
+           **{name: ego[:, 5 + i] for i, name in enumerate(TRUTH_FIELDS)}}
+    return out, own

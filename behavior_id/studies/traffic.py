@@ -169,8 +169,8 @@ def load(path: str | Path, data: dict) -> Scenario:
 
 
 def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
-           progress: bool) -> list[tuple[int, pd.DataFrame, float]]:
-    """Simulate and record one episode per seed: ``(seed, rows, lane_width)``."""
+           progress: bool) -> list[tuple[int, pd.DataFrame, float, pd.DataFrame]]:
+    """Simulate and record one episode per seed: ``(seed, rows, lane_width, ego)``."""
     from behavior_id.adapters.traffic_recording import make_env, record_episode
 
     try:
@@ -181,8 +181,9 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
     out = []
     for seed in tqdm(seeds, desc=f"{scenario.scenario}/{setting.name} simulate", unit="episode",
                      disable=not progress):
-        rows = pd.DataFrame(record_episode(env, seed, scenario.steps, scenario.sensor_range))
-        out.append((seed, rows.sort_values(["vehicle", "step"], kind="stable"), lane_width))
+        seen, own = record_episode(env, seed, scenario.steps, scenario.sensor_range)
+        rows = pd.DataFrame(seen).sort_values(["vehicle", "step"], kind="stable")
+        out.append((seed, rows, lane_width, pd.DataFrame(own)))
     env.close()
     return out
 
@@ -209,7 +210,7 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
     table = []
     for setting in scenario.lane_change:
         lengths, durations, speeds, offsets, ys = [], [], [], [], []
-        for _, rows, lane_width in record(scenario, setting, seeds, progress):
+        for _, rows, lane_width, _ in record(scenario, setting, seeds, progress):
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
             events = events[~events["aborted"] & (events["crossing"] >= 0)]
             by_key = rows.set_index(["vehicle", "step"])
@@ -424,7 +425,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     for setting in scenario.lane_change:
         recordings = record(scenario, setting, list(range(n_seeds)), progress)
         cells = [(rec, k) for rec in recordings for k in range(len(scenario.noise))]
-        for (seed, rows, lane_width), k in tqdm(cells, desc=f"{scenario.scenario}/"
+        for (seed, rows, lane_width, ego), k in tqdm(cells, desc=f"{scenario.scenario}/"
                                                  f"{setting.name} identify", unit="cell",
                                                  disable=not progress):
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))

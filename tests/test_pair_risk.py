@@ -1,0 +1,84 @@
+"""Pair risk and the risk map on constructed cases: each taxonomy class from its situation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from behavior_id.core.maneuver_bank import lane_target_models
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.pair_risk import RiskSettings, assess
+from behavior_id.core.prediction import predict_bank
+from behavior_id.core.risk_map import ACTIONS, EgoLimits, candidate_models, predict_candidates
+
+DT, WIDTH, K_Y, K_V = 0.1, 4.0, 0.33, 1.0
+Q = np.diag([1e-5, 1e-3, 1e-6, 1e-5])
+LANES = np.array([0.0, -4.0, -8.0])  # three lanes; the ego drives in the middle one
+SETTINGS = RiskSettings(step=0.1)
+IDLE = ACTIONS.index("IDLE")
+
+
+def situation(others, weights, nis=1.0, ego=(0.0, 25.0, -4.0, 0.0)):
+    others = np.asarray(others, float)
+    bank = MMAEBank(lane_target_models(WIDTH, K_Y, K_V), DT, Q, 0.0025 * np.eye(2), others,
+                    np.diag([0.01, 0.01, 0.001, 0.001]), n_tracks=len(others))
+    starts = np.repeat(WIDTH * np.round(others[:, 2:3] / WIDTH), 3, axis=1)
+    bank.set_starts(starts)
+    bank.set_log_weights(np.log(np.asarray(weights, float)))
+    pred = predict_bank(bank, SETTINGS.horizon, SETTINGS.step)
+    ego = np.asarray(ego, float)
+    models = candidate_models(EgoLimits(), WIDTH, WIDTH * np.round(ego[2] / WIDTH), K_Y, K_V)
+    cand = predict_candidates(ego, 1e-4 * np.eye(4), models, Q, SETTINGS.step,
+                              len(pred.times))
+    history = np.full((len(others), SETTINGS.nis_window, 3), nis)
+    return assess(pred, others, history, ego, IDLE, cand, WIDTH, LANES, SETTINGS)
+
+
+def test_broken_down_vehicle_ahead_is_long_horizon_unexpected_other_at_fault():
+    risk = situation([[130.0, 0.0, -4.0, 0.0]], [[0.98, 0.01, 0.01]])
+    assert risk.horizon[0] == "long_horizon"
+    assert risk.expectation[0] == "unexpected"  # stopped in a travel lane
+    assert risk.at_fault[0] == "other"  # unexpected behavior puts the fault on the other
+    assert risk.time_to_conflict[0] == pytest.approx((130 - 5) / 25, abs=0.3)
+
+
+def test_vehicle_parked_on_the_shoulder_is_expected_and_no_conflict_for_keeping_the_lane():
+    risk = situation([[130.0, 0.0, -12.0, 0.0]], [[0.98, 0.01, 0.01]])  # beyond lane -8
+    assert risk.expectation[0] == "expected"
+    assert risk.horizon[0] == "none"
+    assert risk.p_collision[0] < 0.01
+
+
+def test_close_cut_in_is_near_term_with_the_other_at_fault():
+    # ahead by 12 m, halfway over from the lane to the left, 8 m/s slower, steering in
+    risk = situation([[12.0, 17.0, -1.6, -1.0]], [[0.01, 0.01, 0.98]])
+    assert risk.horizon[0] == "near_term"
+    assert risk.at_fault[0] == "other"
+    assert risk.avoidability[0] in ("avoidable", "inevitable")
+
+
+def test_an_unexplained_vehicle_is_unexpected():
+    risk = situation([[60.0, 25.0, 0.0, 0.0]], [[0.98, 0.01, 0.01]], nis=50.0)
+    assert risk.expectation[0] == "unexpected"
+
+
+def test_far_vehicles_are_gated_out_and_the_map_covers_every_candidate():
+    risk = situation([[400.0, 0.0, -4.0, 0.0], [130.0, 0.0, -4.0, 0.0]],
+                     [[0.98, 0.01, 0.01]] * 2)
+    assert risk.p_collision[0] == 0.0 and risk.time_to_conflict[0] == np.inf
+    assert risk.map_p_collision.shape == (len(ACTIONS),)
+    # keeping the lane meets the broken-down vehicle; changing lanes avoids it
+    assert risk.map_p_collision[IDLE] > 0.3
+    assert risk.map_p_collision[ACTIONS.index("LANE_LEFT")] < 0.05
+    assert risk.map_horizon[IDLE] == "long_horizon"
+    assert risk.map_expectation[IDLE] == "unexpected"
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"p_min": 1.0}, "p_min must be in \\(0, 1\\); got 1.0"),
+    ({"step": 6.0}, "step must not exceed the horizon"),
+    ({"nis_window": 0}, "nis_window must be an integer >= 1; got 0"),
+])
+def test_settings_reject_bad_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        RiskSettings(**kwargs)
