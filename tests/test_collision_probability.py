@@ -80,3 +80,21 @@ def test_broadcasts_over_leading_axes():
 def test_bad_input_names_the_argument(args, message):
     with pytest.raises(ValueError, match=message):
         rectangle_probability(*args)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_uncoupled_product_form_equals_the_quadrature(seed):
+    """S_xy = 0 takes the product of 1-D probabilities; a coupling of 1e-9 the quadrature."""
+    rng = np.random.default_rng(seed)
+    mean, half = rng.normal(0, 3, (30, 2)), rng.uniform(0.5, 5.0, (30, 2))
+    var = rng.uniform(0.01, 5.0, (30, 2))
+    free = np.zeros((30, 2, 2))
+    free[:, 0, 0], free[:, 1, 1] = var[:, 0], var[:, 1]
+    coupled = free.copy()
+    coupled[:, 0, 1] = coupled[:, 1, 0] = 1e-9 * np.sqrt(var[:, 0] * var[:, 1])
+    np.testing.assert_allclose(rectangle_probability(mean, free, half),
+                               rectangle_probability(mean, coupled, half), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rectangle_probability(mean, free, half),
+                               [scipy_rectangle(m, c, h) for m, c, h in zip(mean, free, half,
+                                                                            strict=True)],
+                               rtol=0, atol=1e-7)

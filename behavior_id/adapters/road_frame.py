@@ -52,8 +52,11 @@ class RoadFrame:
 
 
 def velocity(network: Any, vehicle: Any) -> tuple[float, float]:
-    """Road-frame velocity ``(vx, vy)`` [m/s] of a vehicle: along its segment's lane 0, and to
-    the left (highway-env's lateral axis points right, so ``vy = -v sin(psi - h)``)."""
+    """Road-frame velocity ``(vx, vy)`` [m/s] of a vehicle.
+
+    Along its segment's lane 0, and to the left: highway-env's lateral axis points right, so
+    ``vy = -v sin(psi - h)`` for heading ``psi`` and lane heading ``h``.
+    """
     edge = vehicle.lane_index[:2]
     lane = network.get_lane((edge[0], edge[1], 0))
     s, _ = lane.local_coordinates(vehicle.position)

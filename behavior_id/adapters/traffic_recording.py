@@ -83,8 +83,10 @@ def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) ->
 
 
 def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:
-    """The ego's own state: ``(id, x, y, vx, vy, lane, target, side, target_offset, speed)``,
-    road frame (the ego knows itself; no measurement noise)."""
+    """The ego's own state, in the road frame and without noise (the ego knows itself).
+
+    ``(id, x, y, vx, vy, lane, target, side, target_offset, speed)``.
+    """
     ego = env.vehicle
     vid = ids.of(ego)
     return (vid, *frame.coordinates(vid, ego), *velocity(env.road.network, ego),

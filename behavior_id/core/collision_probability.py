@@ -13,7 +13,9 @@ the inner integral in closed form through the conditional normal of ``d_y`` give
 outer one is Gauss-Legendre quadrature over ``[-a, a]`` clipped to ``mu_x +- 9 sqrt(S_xx)``,
 where the density lives, so that a narrow density is resolved however wide the rectangle is,
 and cut where ``m(x) = +-b``, where the inner probability steps.
-This replaces the paper's Drezner (1978) series: it is exact for ``S_xy = 0`` up to the
+When ``S_xy = 0`` (the lane-target models never couple the longitudinal and lateral blocks)
+the integral factors into two 1-D normal probabilities, computed directly. This replaces the
+paper's Drezner (1978) series: it is exact for ``S_xy = 0`` up to the
 quadrature, vectorised, and agrees with :func:`scipy.stats.multivariate_normal.cdf` and with
 Monte Carlo sampling in the tests.
 """
@@ -62,6 +64,25 @@ def rectangle_probability(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarr
     if np.any(sxx <= 0) or np.any(cond <= 0):
         raise ValueError(f"cov must be positive definite; got {show(cov)}")
     batch = np.broadcast_shapes(mean.shape[:-1], cov.shape[:-2], half_size.shape[:-1])
+    mean = np.broadcast_to(mean, (*batch, 2)).reshape(-1, 2)
+    cov = np.broadcast_to(cov, (*batch, 2, 2)).reshape(-1, 2, 2)
+    half_size = np.broadcast_to(half_size, (*batch, 2)).reshape(-1, 2)
+    p = np.empty(len(mean))
+    coupled = np.abs(cov[:, 0, 1]) > 1e-12 * np.sqrt(cov[:, 0, 0] * cov[:, 1, 1])
+    free = ~coupled
+    if free.any():  # P = P(|d_x| <= a) P(|d_y| <= b)
+        m, h = mean[free], half_size[free]
+        sd = np.sqrt(np.stack([cov[free, 0, 0], cov[free, 1, 1]], axis=-1))
+        p[free] = np.prod(ndtr((h - m) / sd) - ndtr((-h - m) / sd), axis=-1)
+    if coupled.any():
+        p[coupled] = _quadrature(mean[coupled], cov[coupled], half_size[coupled])
+    return np.clip(p, 0.0, 1.0).reshape(batch)
+
+
+def _quadrature(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarray) -> np.ndarray:
+    """The outer integral by Gauss-Legendre quadrature (module docstring), rows ``(N,)``."""
+    sxx, sxy, syy = cov[..., 0, 0], cov[..., 0, 1], cov[..., 1, 1]
+    cond = syy - sxy * sxy / sxx
     mx, my = mean[..., 0], mean[..., 1]
     a, b = half_size[..., 0], half_size[..., 1]
     sx = np.sqrt(sxx)
@@ -87,4 +108,4 @@ def rectangle_probability(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarr
     b_, s_ = b[..., None, None], s[..., None, None]
     inner = ndtr((b_ - m) / s_) - ndtr((-b_ - m) / s_)
     p = np.sum(h * np.sum(_W * density * inner, axis=-1), axis=-1)
-    return np.broadcast_to(np.clip(p, 0.0, 1.0), batch).copy()
+    return p

@@ -20,8 +20,10 @@ import numpy as np
 
 from behavior_id.core import kalman
 from behavior_id.core.argument_checks import positive_scalar
+from behavior_id.core.batching import broadcast_flat
 from behavior_id.core.mixture import combine
 from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.motion_model import N_PARAMS
 
 #: Default horizon [s].
 HORIZON = 5.0
@@ -45,12 +47,19 @@ def propagate(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, d
     """
     if not isinstance(steps, int | np.integer) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
-    means, covs = [], []
-    for _ in range(int(steps)):
-        x, P = kalman.predict(x, P, params, Q, dt)  # x = f(x), P = F P F' + Q
-        means.append(x)
-        covs.append(P)
-    return np.stack(means, axis=-2), np.stack(covs, axis=-3)
+    batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
+                               "P": (np.asarray(P, float), (4, 4)),
+                               "params": (np.asarray(params, float), (N_PARAMS,)),
+                               "Q": (np.asarray(Q, float), (4, 4))})
+    dt = positive_scalar("dt", dt)
+    n = f["x"].shape[0]
+    means, covs = np.empty((int(steps), n, 4)), np.empty((int(steps), n, 4, 4))
+    x, P = f["x"], f["P"]
+    for t in range(int(steps)):  # x = f(x), P = F P F' + Q, checked once above
+        kalman.predict_kernel(x, P, f["params"], f["Q"], dt, means[t], covs[t])
+        x, P = means[t], covs[t]
+    return (np.moveaxis(means, 0, 1).reshape((*batch, int(steps), 4)),
+            np.moveaxis(covs, 0, 1).reshape((*batch, int(steps), 4, 4)))
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ Bank variants: see :mod:`behavior_id.core.maneuver_bank`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,8 @@ from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.lane_change_events import lane_change_events
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.tracked_bank import TrackedBank
 from behavior_id.core.traffic_metrics import (
     LABELS,
     confusion,
@@ -32,6 +35,7 @@ from behavior_id.core.traffic_metrics import (
     false_alarms,
     model_of_direction,
 )
+from behavior_id.studies.traffic_risk import RiskRecorder, summarize_risk
 from behavior_id.study_figures import plot_traffic
 from behavior_id.summary_table import markdown
 
@@ -89,6 +93,7 @@ class Scenario:
         description: Free text.
         env_config: highway-env configuration overrides (unknown keys are rejected).
         bank: Bank parameters.
+        risk: Risk assessment settings (prediction horizon, thresholds, the ego's limits).
         seeds: Episodes per lane-change setting (seeds ``0 .. seeds - 1``).
         duration: Episode length [s].
         frequency: Simulation and observation frequency [Hz]; the sampling time is its inverse.
@@ -107,6 +112,7 @@ class Scenario:
     description: str = ""
     env_config: dict[str, Any] = field(default_factory=dict)
     bank: ManeuverBankConfig = field(default_factory=ManeuverBankConfig)
+    risk: RiskSettings = field(default_factory=RiskSettings)
     seeds: int = 20
     duration: float = 40.0
     frequency: float = 10.0
@@ -240,8 +246,19 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
 
 
 def identify(scenario: Scenario, rows: pd.DataFrame, seed: int, noise_index: int,
-             lane_width: float, shape: LaneChangeShape) -> dict[str, pd.DataFrame]:
+             lane_width: float, shape: LaneChangeShape,
+             observer: Callable[[int, TrackedBank], None] | None = None
+             ) -> dict[str, pd.DataFrame]:
     """Run every bank variant on one episode at one noise level.
+
+    Args:
+        scenario: The scenario.
+        rows: The recorded episode.
+        seed: Its seed.
+        noise_index: Index of the noise level.
+        lane_width: Lane width [m].
+        shape: Calibrated lane-change shape.
+        observer: Called as ``observer(step, tracked)`` after every step of the main variant.
 
     Returns:
         Per variant, a long table of the bank's weights and estimates per step and vehicle.
@@ -264,6 +281,8 @@ def identify(scenario: Scenario, rows: pd.DataFrame, seed: int, noise_index: int
         chunks = []
         for step, ids, z in measured:
             tracked.update(ids, z)
+            if observer is not None and variant == MAIN_VARIANT:
+                observer(step, tracked)
             bank = tracked.bank
             chunks.append(np.column_stack([np.full(bank.n_tracks, step), tracked.ids,
                                            bank.weights, bank.x]))
@@ -406,7 +425,8 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     """Run the scenario and write its tables and figures into ``out_dir``.
 
     Tables: ``events.csv``, ``summary.csv`` (and as Markdown, ``summary.md``), ``tracks.csv``,
-    ``confusion.csv``; figures:
+    ``confusion.csv``, ``risk_events.csv``, ``risk_summary.csv`` and ``risk_map.csv`` (the
+    ego's candidates per step, first seed and noise level); figures:
     ``lane_change_weights.png`` and ``variants.png``.
 
     Args:
@@ -422,6 +442,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     n_seeds = scenario.seeds if seeds is None else seeds
     shape = shapes(scenario, out, progress)
     event_tables, alarm_rows, confusion_rows, track_tables = [], [], [], []
+    risk_tables, map_tables = [], []
     for setting in scenario.lane_change:
         recordings = record(scenario, setting, list(range(n_seeds)), progress)
         cells = [(rec, k) for rec in recordings for k in range(len(scenario.noise))]
@@ -429,9 +450,16 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
                                                  f"{setting.name} identify", unit="cell",
                                                  disable=not progress):
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
-            estimates = identify(scenario, rows, seed, k, lane_width, shape[setting.name])
+            lanes = np.union1d(rows["lane"].unique(), ego["lane"].unique())
+            risk = RiskRecorder(ego, rows, lane_width, -lane_width * lanes,
+                                shape[setting.name], scenario.risk, scenario.dt)
+            estimates = identify(scenario, rows, seed, k, lane_width, shape[setting.name],
+                                 observer=risk)
             label = {"scenario": scenario.scenario, "setting": setting.name,
                      "noise": scenario.noise[k].name}
+            risk_tables.append(risk.events().assign(**label, seed=seed))
+            if seed < scenario.tracks_seeds and k == 0:
+                map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
             for variant, est in estimates.items():
                 scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
                 tags = {**label, "variant": variant, "seed": seed}
@@ -456,6 +484,16 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     write_csv(summary, out / "summary.csv")
     write_text(markdown(summary), out / "summary.md")
     write_csv(conf, out / "confusion.csv")
+    risk_events = pd.concat(risk_tables, ignore_index=True)
+    front = ["scenario", "setting", "noise", "seed"]
+    risk_events = risk_events[front + [c for c in risk_events.columns if c not in front]]
+    write_csv(risk_events, out / "risk_events.csv")
+    write_csv(summarize_risk(risk_events, front[:3]), out / "risk_summary.csv")
+    if map_tables:
+        maps = pd.concat(map_tables, ignore_index=True)
+        maps.insert(len(front), "t_s", maps.pop("step") * scenario.dt)
+        write_csv(maps[front + [c for c in maps.columns if c not in front]],
+                  out / "risk_map.csv")
     if track_tables:
         write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")
     plot_traffic(out, f"{scenario.scenario}: {n_seeds} episodes per setting, "

@@ -1,0 +1,164 @@
+"""Risk labels in traffic runs: the ego against every tracked vehicle, at every step.
+
+The main bank variant of :func:`behavior_id.studies.traffic.identify` calls a
+:class:`RiskRecorder` after each step. It predicts every track over the horizon
+(:mod:`behavior_id.core.prediction`), predicts the ego's candidate maneuvers with the same
+lane-target models, and assesses each (ego, other) pair (:mod:`behavior_id.core.pair_risk`).
+The ego's current maneuver is read from the simulator: ``LANE_LEFT`` or ``LANE_RIGHT`` while
+it targets another lane, ``IDLE`` otherwise.
+
+A **risk event** is a contiguous run of steps in which a pair carries a horizon label other
+than ``none``. It is ``near_term`` if any of its steps is, ``unexpected`` if any step is, its
+fault is the most frequent one, ``inevitable`` if any near-term step is; its outcome is
+``collision`` when the true rectangles of the two vehicles overlap during it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.core.pair_risk import RiskSettings, assess
+from behavior_id.core.prediction import predict_bank
+from behavior_id.core.risk_map import ACTIONS, candidate_models, predict_candidates
+from behavior_id.core.tracked_bank import TrackedBank
+
+EVENT_COLUMNS = ["ego_id", "other_id", "start_s", "end_s", "min_ttc_s", "max_p_collision",
+                 "min_time_to_react_s", "horizon", "expectation", "at_fault", "avoidability",
+                 "outcome"]
+
+
+class RiskRecorder:
+    """Collects pair risks and the risk map of one episode, step by step.
+
+    Args:
+        ego: The ego's recorded rows (``step``, ``vehicle``, ``x``, ``vx``, ``y``, ``vy``,
+            ``side``).
+        truth: The other vehicles' recorded rows (for collision outcomes).
+        lane_width: Lane width [m].
+        lane_centres: Travel lanes' centres [m] in the road frame.
+        shape: Calibrated lane-change shape (the ego's candidates use its gains).
+        settings: Risk settings.
+        dt: Sampling time [s].
+    """
+
+    def __init__(self, ego: pd.DataFrame, truth: pd.DataFrame, lane_width: float,
+                 lane_centres: Sequence[float], shape: LaneChangeShape,
+                 settings: RiskSettings, dt: float) -> None:
+        self.ego = ego.set_index("step")
+        self.truth = truth
+        self.lane_width, self.lane_centres = lane_width, np.asarray(lane_centres, float)
+        self.shape, self.settings, self.dt = shape, settings, dt
+        self._nis: dict[int, np.ndarray] = {}
+        self.pairs: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+        self.risk_map: list[dict] = []
+
+    def __call__(self, step: int, tracked: TrackedBank) -> None:
+        """Assess the ego against every track after the bank's step ``step``."""
+        if step not in self.ego.index:
+            return
+        bank, s = tracked.bank, self.settings
+        window = s.nis_window
+        nis = np.full((bank.n_tracks, window, bank.n_models), np.nan)
+        for i, vid in enumerate(tracked.ids.tolist()):
+            history = np.vstack([self._nis.get(vid, np.empty((0, bank.n_models))),
+                                 bank.nis[i][None]])[-window:]
+            self._nis[vid] = history
+            nis[i, window - len(history):] = history
+        self._nis = {vid: self._nis[vid] for vid in tracked.ids.tolist()}
+        row = self.ego.loc[step]
+        ego = np.array([row["x"], row["vx"], row["y"], row["vy"]], dtype=np.float64)
+        action = {1: ACTIONS.index("LANE_LEFT"), -1: ACTIONS.index("LANE_RIGHT")}.get(
+            int(row["side"]), ACTIONS.index("IDLE"))
+        centre = self.lane_width * np.round(ego[2] / self.lane_width)
+        models = candidate_models(s.limits, self.lane_width, centre, self.shape.stiffness,
+                                  self.shape.damping)
+        prediction = predict_bank(bank, s.horizon, s.step)
+        cand = predict_candidates(ego, 1e-4 * np.eye(4), models, bank.Q[0] * (s.step / self.dt),
+                                  s.step, len(prediction.times))
+        risk = assess(prediction, bank.x, nis, ego, action, cand, self.lane_width,
+                      self.lane_centres, s)
+        n = bank.n_tracks
+        self.pairs.append(np.column_stack([np.full(n, step), tracked.ids, risk.p_collision,
+                                           risk.time_to_conflict, risk.ttc,
+                                           risk.time_to_react]))
+        self.labels.append(np.column_stack([risk.horizon, risk.expectation, risk.at_fault,
+                                            risk.avoidability]).reshape(n, 4))
+        self.risk_map.append({"step": step, "ego_action": ACTIONS[action],
+                              **{f"p_{a}": float(p) for a, p in zip(ACTIONS,
+                                                                     risk.map_p_collision,
+                                                                     strict=True)},
+                              **{f"conflict_s_{a}": float(t) for a, t in zip(
+                                  ACTIONS, risk.map_time_to_conflict, strict=True)},
+                              **{f"horizon_{a}": str(h) for a, h in zip(
+                                  ACTIONS, risk.map_horizon, strict=True)}})
+
+    def pair_table(self) -> pd.DataFrame:
+        """One row per step and track."""
+        columns = ["step", "other_id", "p_collision", "time_to_conflict_s", "ttc_s",
+                   "time_to_react_s"]
+        if not self.pairs:
+            return pd.DataFrame(columns=[*columns, "horizon", "expectation", "at_fault",
+                                         "avoidability"])
+        table = pd.DataFrame(np.concatenate(self.pairs), columns=columns)
+        table[["step", "other_id"]] = table[["step", "other_id"]].astype(np.int64)
+        labels = np.concatenate(self.labels)
+        for i, name in enumerate(("horizon", "expectation", "at_fault", "avoidability")):
+            table[name] = labels[:, i]
+        return table
+
+    def events(self) -> pd.DataFrame:
+        """Risk events (module docstring), one row each, sorted by other id and start."""
+        pairs = self.pair_table()
+        pairs = pairs[pairs["horizon"] != "none"].sort_values(["other_id", "step"],
+                                                              kind="stable")
+        if pairs.empty:
+            return pd.DataFrame(columns=EVENT_COLUMNS)
+        run = ((pairs["other_id"].diff() != 0) | (pairs["step"].diff() != 1)).cumsum()
+        ego_id = int(self.ego["vehicle"].iloc[0])
+        rows = []
+        for _, group in pairs.groupby(run, sort=False):
+            near = group["horizon"] == "near_term"
+            start, end = int(group["step"].iloc[0]), int(group["step"].iloc[-1])
+            other = int(group["other_id"].iloc[0])
+            rows.append({
+                "ego_id": ego_id, "other_id": other, "start_s": start * self.dt,
+                "end_s": end * self.dt, "min_ttc_s": float(group["ttc_s"].min()),
+                "max_p_collision": float(group["p_collision"].max()),
+                "min_time_to_react_s": float(group["time_to_react_s"].min()),
+                "horizon": "near_term" if near.any() else "long_horizon",
+                "expectation": ("unexpected" if (group["expectation"] == "unexpected").any()
+                                else "expected"),
+                "at_fault": group["at_fault"].mode().iloc[0],
+                "avoidability": ("" if not near.any() else "inevitable"
+                                 if (group.loc[near, "avoidability"] == "inevitable").any()
+                                 else "avoidable"),
+                "outcome": self._outcome(other, start, end),
+            })
+        return pd.DataFrame(rows, columns=EVENT_COLUMNS)
+
+    def _outcome(self, other: int, start: int, end: int) -> str:
+        limits = self.settings.limits
+        them = self.truth[(self.truth["vehicle"] == other) & (self.truth["step"] >= start)
+                          & (self.truth["step"] <= end + 1)].set_index("step")
+        us = self.ego.reindex(them.index)
+        overlap = ((np.abs(them["x"] - us["x"]) < limits.length)
+                   & (np.abs(them["y"] - us["y"]) < limits.width))
+        return "collision" if bool(overlap.any()) else "no_collision"
+
+
+def summarize_risk(events: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
+    """Counts of risk events per taxonomy class (and per ``keys``, e.g. setting and noise)."""
+    classes = ["horizon", "expectation", "at_fault", "avoidability"]
+    if events.empty:
+        return pd.DataFrame(columns=[*keys, *classes, "events", "collisions"])
+    table = (events.assign(collision=events["outcome"] == "collision")
+             .groupby([*keys, *classes], sort=True)
+             .agg(events=("other_id", "size"), collisions=("collision", "sum"))
+             .reset_index())
+    table["collisions"] = table["collisions"].astype(np.int64)
+    return table
