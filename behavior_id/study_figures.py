@@ -33,21 +33,25 @@ def plot_weights(times: np.ndarray, weights: np.ndarray, names: Sequence[str], t
         The destination path.
     """
     fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
+    runs = weights.shape[0]
     for j, name in enumerate(names):
         color = COLORS.get(name)
-        lo, mid, hi = np.percentile(weights[:, :, j], [10, 50, 90], axis=0)
-        ax.fill_between(times, lo, hi, color=color, alpha=0.15, linewidth=0)
-        ax.plot(times, mid, color=color, linestyle="--", linewidth=1.0)
+        if runs > 1:
+            lo, mid, hi = np.percentile(weights[:, :, j], [10, 50, 90], axis=0)
+            ax.fill_between(times, lo, hi, color=color, alpha=0.15, linewidth=0)
+            ax.plot(times, mid, color=color, linestyle="--", linewidth=1.0)
         ax.plot(times, weights[0, :, j], color=color, linewidth=1.8, label=name)
-    for k, (label, t) in enumerate((marks or {}).items()):
-        if np.isfinite(t):
-            ax.axvline(t, color="0.3", linestyle=":" if k else "-.", linewidth=1.0)
-            ax.annotate(label, (t, 1.02), xycoords=("data", "axes fraction"), fontsize=8,
-                        ha="center")
+    shown = [(label, t) for label, t in (marks or {}).items() if np.isfinite(t)]
+    for k, (label, t) in enumerate(shown):
+        ax.axvline(t, color="0.3", linestyle=":" if k else "-.", linewidth=1.0)
+        # alternate heights, so that marks close in time stay readable
+        ax.annotate(label, (t, 1.02 + 0.07 * (k % 2)), xycoords=("data", "axes fraction"),
+                    fontsize=8, ha="center")
     ax.set(xlabel="time [s]", ylabel="weight", ylim=(-0.02, 1.02), xlim=(times[0], times[-1]))
-    ax.set_title(title, fontsize=9, pad=14)
-    ax.legend(loc="center right", fontsize=8, title="solid: run 0, dashed: median\n"
-              f"band: 10-90 % of {weights.shape[0]} runs", title_fontsize=7)
+    ax.set_title(title, fontsize=9, pad=30)
+    ax.legend(loc="center right", fontsize=8,
+              title=(f"solid: run 0, dashed: median\nband: 10-90 % of {runs} runs"
+                     if runs > 1 else None), title_fontsize=7)
     ax.grid(alpha=0.3)
     out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
     plt.close(fig)
@@ -92,11 +96,12 @@ def plot_summary(summary: pd.DataFrame, path: str | Path, title: str) -> Path:
     return out
 
 
-def plot_traffic(out_dir: str | Path, title: str) -> list[Path]:
+def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
     """Figures of a traffic run, from its CSV files.
 
-    ``lane_change_weights.png``: the weights of one tracked vehicle around its first completed
-    lane change in ``tracks.csv``, with the true onset, boundary crossing and end marked.
+    ``lane_change_weights.png``: the weights of ``variant`` (the bank in ``tracks.csv``) for
+    the longest-tracked completed lane change of the last lane-change setting in
+    ``tracks.csv``, with the true onset, boundary crossing, end and detection marked.
     ``variants.png``: share identified before the crossing, median latency and false alarms of
     each bank variant, per lane-change setting and noise level.
 
@@ -110,8 +115,11 @@ def plot_traffic(out_dir: str | Path, title: str) -> list[Path]:
     tracks_path = out / "tracks.csv"
     if tracks_path.is_file():
         tracks = pd.read_csv(tracks_path)
-        first = tracks.iloc[0]
-        done = events[(events["variant"] == "reanchored") & (events["seed"] == first["seed"])
+        first = tracks.iloc[-1]
+        tracks = tracks[tracks["noise"] == tracks["noise"].iloc[0]]
+        first = first.copy()
+        first["noise"] = tracks["noise"].iloc[0]
+        done = events[(events["variant"] == variant) & (events["seed"] == first["seed"])
                       & (events["setting"] == first["setting"])
                       & (events["noise"] == first["noise"])
                       & events["crossing_s"].notna()]
@@ -124,8 +132,9 @@ def plot_traffic(out_dir: str | Path, title: str) -> list[Path]:
             weights = rows[["p_straight", "p_left", "p_right"]].to_numpy()[None]
             written.append(plot_weights(
                 rows["t_s"].to_numpy(), weights, ["straight", "left", "right"],
-                f"{title}: vehicle {int(event['vehicle_id'])}, {event['maneuver']} lane change "
-                f"({first['setting']}, {first['noise']}, seed {int(first['seed'])})",
+                f"{title}\n{variant} bank: vehicle {int(event['vehicle_id'])}, "
+                f"{event['maneuver']} lane change ({first['setting']}, {first['noise']}, "
+                f"seed {int(first['seed'])})",
                 out / "lane_change_weights.png",
                 marks={"onset": event["onset_s"], "crossing": event["crossing_s"],
                        "end": event["end_s"], "detected": event["detected_s"]}))

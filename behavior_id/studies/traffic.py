@@ -497,7 +497,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     if track_tables:
         write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")
     plot_traffic(out, f"{scenario.scenario}: {n_seeds} episodes per setting, "
-                      f"threshold {scenario.threshold}")
+                      f"threshold {scenario.threshold}", MAIN_VARIANT)
     return summary
 
 
