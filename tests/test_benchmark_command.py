@@ -17,4 +17,7 @@ def test_benchmark_writes_both_tables(tmp_path):
                                / bank["filterpy_vehicle_steps_per_s"], rtol=1e-3)
     observer = pd.read_csv(tmp_path / "observer_overhead.csv")
     assert list(observer["vehicles"]) == [10]
-    assert (observer[["bare_ms_per_step", "observed_ms_per_step"]] > 0).all().all()
+    assert (observer[["bare_ms_per_step", "observed_ms_per_step", "with_risk_ms_per_step"]]
+            > 0).all().all()
+    np.testing.assert_allclose(observer["risk_overhead_pct"], 100 * (
+        observer["with_risk_ms_per_step"] / observer["bare_ms_per_step"] - 1), atol=0.05)

@@ -86,3 +86,10 @@ def test_time_to_conflict():
 def test_limits_reject_bad_values():
     with pytest.raises(ValueError, match=r"braking must be a finite number > 0; got -3\.0"):
         EgoLimits(braking=-3.0)
+
+
+def test_action_of_side():
+    from behavior_id.core.risk_map import action_of_side
+
+    assert [ACTIONS[action_of_side(s)] for s in (1, 0, -1)] == ["LANE_LEFT", "IDLE",
+                                                                 "LANE_RIGHT"]

@@ -7,12 +7,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from behavior_id.adapters.highway_observer import TRACK_COLUMNS, ManeuverObserver
+from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS, ManeuverObserver
 from behavior_id.adapters.traffic_recording import make_env, record_episode
 from behavior_id.adapters.vehicle_classes import lane_change_vehicle
 from behavior_id.cli import main
 from behavior_id.config_loading import load_toml
 from behavior_id.core.measurement_noise import NoiseModel
+from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.risk_map import ACTIONS
 from behavior_id.studies import traffic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,8 +97,27 @@ def test_observer_tracks_vehicles_and_is_deterministic(env_id):
     np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("env_id", ["highway-v0", "merge-v0"])
+def test_observer_with_risk_reports_every_track_and_the_risk_map(env_id):
+    env = ManeuverObserver(gym.make(env_id, config=FAST), noise=NoiseModel(0.05),
+                           risk=RiskSettings(step=0.5))
+    _, info = env.reset(seed=2)
+    for _ in range(15):
+        _, _, term, trunc, info = env.step(1)
+        if term or trunc:
+            break
+    risk, tracks = info["risk"], info["tracks"]
+    assert list(risk.columns) == RISK_COLUMNS
+    np.testing.assert_array_equal(risk["vehicle_id"], tracks["vehicle_id"])
+    assert risk["p_collision"].between(0, 1).all()
+    assert set(risk["horizon"]) <= {"near_term", "long_horizon", "none"}
+    assert list(info["risk_map"]["action"]) == list(ACTIONS)
+    assert info["risk_map"]["p_collision"].between(0, 1).all()
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"sensor_range": -5.0}, "sensor_range must be a finite number > 0; got -5.0"),
+    ({"risk": {"horizon": 5.0}}, "risk must be a RiskSettings; got"),
     ({"shape": 25.0}, "shape must be a LaneChangeShape; got 25.0"),
     ({"noise": 0.05}, "noise must be a NoiseModel; got 0.05"),
 ])
@@ -140,7 +161,8 @@ def test_runner_writes_tables_deterministically(tmp_path):
     path.write_text(SMALL)
     for out in ("a", "b"):
         assert main(["run", str(path), "--out", str(tmp_path / out), "--no-progress"]) == 0
-    for name in ("events.csv", "summary.csv", "tracks.csv", "confusion.csv"):
+    for name in ("events.csv", "summary.csv", "tracks.csv", "confusion.csv", "risk_events.csv",
+                 "risk_summary.csv", "risk_map.csv"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     assert (tmp_path / "a" / "variants.png").read_bytes()[:4] == b"\x89PNG"
     summary = pd.read_csv(tmp_path / "a" / "summary.csv")

@@ -4,7 +4,9 @@ At every step the observer reads the vehicles within the sensor range, converts 
 to the ISO 8855 road frame (:mod:`.road_frame`), adds measurement noise drawn from its own
 generator (seeded from the reset seed, never ``env.np_random``, so the same seed gives the same
 traffic at every noise level), and steps one batched maneuver bank for all tracked vehicles.
-``info["tracks"]`` is a table with one row per tracked vehicle.
+``info["tracks"]`` is a table with one row per tracked vehicle. With ``risk`` settings, it also
+assesses the ego against every track (:class:`~behavior_id.core.pair_risk.RiskAssessor`):
+``info["risk"]`` has one row per track, ``info["risk_map"]`` the ego's candidate maneuvers.
 """
 
 from __future__ import annotations
@@ -15,14 +17,18 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 
-from behavior_id.adapters.road_frame import RoadFrame
+from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
 from behavior_id.adapters.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.pair_risk import RiskAssessor, RiskSettings
+from behavior_id.core.risk_map import ACTIONS, action_of_side
 from behavior_id.core.tracked_bank import TrackedBank
 
 TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "p_straight", "p_left", "p_right"]
+RISK_COLUMNS = ["vehicle_id", "p_collision", "time_to_conflict_s", "ttc_s", "time_to_react_s",
+                "horizon", "expectation", "at_fault", "avoidability"]
 
 
 class ManeuverObserver(gym.Wrapper):
@@ -35,6 +41,7 @@ class ManeuverObserver(gym.Wrapper):
         shape: Lane-change shape of the traffic (length, lateral gains; see ``behavior-id
             calibrate``); the default is highway-env's default controller.
         bank: Bank settings; the observer runs its last variant.
+        risk: Risk settings; ``None`` (the default) skips the risk assessment.
 
     Raises:
         ValueError: If ``env`` is not a highway-env environment or an argument is invalid; the
@@ -43,7 +50,8 @@ class ManeuverObserver(gym.Wrapper):
 
     def __init__(self, env: gym.Env, *, noise: NoiseModel | None = None,
                  sensor_range: float = 200.0, shape: LaneChangeShape | None = None,
-                 bank: ManeuverBankConfig | None = None) -> None:
+                 bank: ManeuverBankConfig | None = None,
+                 risk: RiskSettings | None = None) -> None:
         super().__init__(env)
         if not hasattr(env.unwrapped, "road") or not hasattr(env.unwrapped, "default_config"):
             raise ValueError(f"env must be a highway-env environment; got {env.unwrapped!r}")
@@ -56,8 +64,12 @@ class ManeuverObserver(gym.Wrapper):
         if shape is not None and not isinstance(shape, LaneChangeShape):
             raise ValueError(f"shape must be a LaneChangeShape; got {shape!r}")
         self.shape = shape if shape is not None else LaneChangeShape()
+        if risk is not None and not isinstance(risk, RiskSettings):
+            raise ValueError(f"risk must be a RiskSettings; got {risk!r}")
         self.bank_config = bank if bank is not None else ManeuverBankConfig()
+        self.risk_settings = risk
         self.tracks: TrackedBank | None = None
+        self.assessor: RiskAssessor | None = None
 
     @property
     def dt(self) -> float:
@@ -76,7 +88,14 @@ class ManeuverObserver(gym.Wrapper):
         lane_width = float(road.network.lanes_list()[0].width)
         self.tracks = self.bank_config.build(self.bank_config.variants[-1], self.dt, lane_width,
                                              self.shape, self.noise_model.white_std)
-        info["tracks"] = self._observe()
+        if self.risk_settings is not None:
+            lanes = max(len(lanes) for ends in road.network.graph.values()
+                        for lanes in ends.values())
+            shape = self.bank_config.shape(self.shape)
+            self.assessor = RiskAssessor(self.risk_settings, lane_width,
+                                         -lane_width * np.arange(lanes), shape.stiffness,
+                                         shape.damping)
+        info.update(self._observe())
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -84,13 +103,32 @@ class ManeuverObserver(gym.Wrapper):
         if self.tracks is None:
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, truncated, info = self.env.step(action)
-        info["tracks"] = self._observe()
+        info.update(self._observe())
         return obs, reward, terminated, truncated, info
 
-    def _observe(self) -> pd.DataFrame:
-        snapshot = observe(self.env.unwrapped, self._frame, self._ids, self.sensor_range)
+    def _observe(self) -> dict[str, Any]:
+        env = self.env.unwrapped
+        snapshot = observe(env, self._frame, self._ids, self.sensor_range)
         z = self._noise.measure(snapshot.ids, snapshot.xy, self.dt)
         self.tracks.update(snapshot.ids, z)
         bank = self.tracks.bank
-        return pd.DataFrame(np.column_stack([self.tracks.ids, bank.x, bank.weights]),
-                            columns=TRACK_COLUMNS).astype({"vehicle_id": np.int64})
+        out: dict[str, Any] = {"tracks": pd.DataFrame(
+            np.column_stack([self.tracks.ids, bank.x, bank.weights]),
+            columns=TRACK_COLUMNS).astype({"vehicle_id": np.int64})}
+        if self.assessor is not None:
+            ego = env.vehicle
+            x, y = self._frame.coordinates(self._ids.of(ego), ego)
+            vx, vy = velocity(env.road.network, ego)
+            action = action_of_side(lane_truth(env.road.network, ego)[2])
+            risk = self.assessor.step(self.tracks.ids, bank, np.array([x, vx, y, vy]), action)
+            out["risk"] = pd.DataFrame({
+                "vehicle_id": self.tracks.ids, "p_collision": risk.p_collision,
+                "time_to_conflict_s": risk.time_to_conflict, "ttc_s": risk.ttc,
+                "time_to_react_s": risk.time_to_react, "horizon": risk.horizon,
+                "expectation": risk.expectation, "at_fault": risk.at_fault,
+                "avoidability": risk.avoidability}, columns=RISK_COLUMNS)
+            out["risk_map"] = pd.DataFrame({
+                "action": ACTIONS, "p_collision": risk.map_p_collision,
+                "time_to_conflict_s": risk.map_time_to_conflict,
+                "horizon": risk.map_horizon, "expectation": risk.map_expectation})
+        return out

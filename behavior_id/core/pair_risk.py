@@ -24,8 +24,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from behavior_id.core.argument_checks import positive_scalar
-from behavior_id.core.prediction import Prediction
-from behavior_id.core.risk_map import EgoLimits, collision_probability, time_to_conflict
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.prediction import Prediction, predict_bank
+from behavior_id.core.risk_map import (
+    EgoLimits,
+    candidate_models,
+    collision_probability,
+    predict_candidates,
+    time_to_conflict,
+)
 from behavior_id.core.risk_metrics import time_to_collision, time_to_react
 from behavior_id.core.risk_taxonomy import (
     avoidability_label,
@@ -224,3 +231,65 @@ def _free_lane(ego: np.ndarray, others: np.ndarray, lane_width: float, centres: 
         if not np.any(there & alongside):
             return True
     return False
+
+
+class RiskAssessor:
+    """Risk of the ego against every track of a :class:`TrackedBank`, step after step.
+
+    It keeps each track's NIS history for the "no model explains" test (tracks keyed by id,
+    forgotten when they leave), predicts the tracks and the ego's candidates, and calls
+    :func:`assess`.
+
+    Args:
+        settings: Risk settings.
+        lane_width: Lane width [m].
+        lane_centres: Travel lanes' centres [m] in the road frame.
+        stiffness: Lane-target gain k_y of the ego's candidates [1/s^2].
+        damping: Lane-target gain k_v of the ego's candidates [1/s].
+    """
+
+    def __init__(self, settings: RiskSettings, lane_width: float, lane_centres: np.ndarray,
+                 stiffness: float, damping: float) -> None:
+        self.settings = settings
+        self.lane_width = positive_scalar("lane_width", lane_width)
+        self.lane_centres = np.asarray(lane_centres, dtype=np.float64)
+        self.stiffness, self.damping = stiffness, damping
+        self._nis: dict[int, np.ndarray] = {}
+
+    def reset(self) -> None:
+        """Forget every track's history."""
+        self._nis = {}
+
+    def step(self, ids: np.ndarray, bank: MMAEBank, ego: np.ndarray, ego_action: int
+             ) -> PairRisk:
+        """Assess after the bank's latest step.
+
+        Args:
+            ids: Track ids ``(n,)`` in the bank's row order.
+            bank: The bank.
+            ego: The ego's state ``(4,)``.
+            ego_action: Index in :data:`~behavior_id.core.risk_map.ACTIONS` of its maneuver.
+
+        Returns:
+            The pair risks and the risk map.
+        """
+        s, window = self.settings, self.settings.nis_window
+        nis = np.full((bank.n_tracks, window, bank.n_models), np.nan)
+        kept = {}
+        for i, vid in enumerate(np.asarray(ids).tolist()):
+            history = np.vstack([self._nis.get(vid, np.empty((0, bank.n_models))),
+                                 bank.nis[i][None]])[-window:]
+            kept[vid] = history
+            nis[i, window - len(history):] = history
+        self._nis = kept
+        ego = np.asarray(ego, dtype=np.float64)
+        centre = self.lane_width * np.round(ego[2] / self.lane_width)
+        models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
+                                  self.damping)
+        prediction = predict_bank(bank, s.horizon, s.step)
+        # the ego knows its state; its candidates get the lane-keeping model's noise
+        candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
+                                        bank.Q[0] * (s.step / bank.dt), s.step,
+                                        len(prediction.times))
+        return assess(prediction, bank.x, nis, ego, ego_action, candidates, self.lane_width,
+                      self.lane_centres, s)

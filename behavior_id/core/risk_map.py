@@ -32,6 +32,15 @@ from behavior_id.core.prediction import Prediction, propagate
 ACTIONS = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
 
 
+def action_of_side(side: int) -> int:
+    """Index in :data:`ACTIONS` of a vehicle's current maneuver from its target lane's side.
+
+    ``+1`` (target lane to the left) is ``LANE_LEFT``, ``-1`` is ``LANE_RIGHT``, else ``IDLE``.
+    """
+    return {1: ACTIONS.index("LANE_LEFT"), -1: ACTIONS.index("LANE_RIGHT")}.get(
+        int(side), ACTIONS.index("IDLE"))
+
+
 @dataclass(frozen=True)
 class EgoLimits:
     """The ego's candidate maneuvers and limits.

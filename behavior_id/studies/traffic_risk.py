@@ -21,14 +21,22 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.core.maneuver_bank import LaneChangeShape
-from behavior_id.core.pair_risk import RiskSettings, assess
-from behavior_id.core.prediction import predict_bank
-from behavior_id.core.risk_map import ACTIONS, candidate_models, predict_candidates
+from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
+from behavior_id.core.risk_map import ACTIONS, action_of_side
 from behavior_id.core.tracked_bank import TrackedBank
 
 EVENT_COLUMNS = ["ego_id", "other_id", "start_s", "end_s", "min_ttc_s", "max_p_collision",
                  "min_time_to_react_s", "horizon", "expectation", "at_fault", "avoidability",
                  "outcome"]
+
+
+def risk_map_row(risk: PairRisk) -> dict[str, float | str]:
+    """The risk map as flat columns: ``p_<ACTION>``, ``conflict_s_<ACTION>``, ``horizon_``."""
+    return {**{f"p_{a}": float(p) for a, p in zip(ACTIONS, risk.map_p_collision, strict=True)},
+            **{f"conflict_s_{a}": float(t) for a, t in zip(ACTIONS, risk.map_time_to_conflict,
+                                                           strict=True)},
+            **{f"horizon_{a}": str(h) for a, h in zip(ACTIONS, risk.map_horizon,
+                                                      strict=True)}}
 
 
 class RiskRecorder:
@@ -50,9 +58,9 @@ class RiskRecorder:
                  settings: RiskSettings, dt: float) -> None:
         self.ego = ego.set_index("step")
         self.truth = truth
-        self.lane_width, self.lane_centres = lane_width, np.asarray(lane_centres, float)
-        self.shape, self.settings, self.dt = shape, settings, dt
-        self._nis: dict[int, np.ndarray] = {}
+        self.settings, self.dt = settings, dt
+        self.assessor = RiskAssessor(settings, lane_width, np.asarray(lane_centres, float),
+                                     shape.stiffness, shape.damping)
         self.pairs: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
         self.risk_map: list[dict] = []
@@ -61,41 +69,18 @@ class RiskRecorder:
         """Assess the ego against every track after the bank's step ``step``."""
         if step not in self.ego.index:
             return
-        bank, s = tracked.bank, self.settings
-        window = s.nis_window
-        nis = np.full((bank.n_tracks, window, bank.n_models), np.nan)
-        for i, vid in enumerate(tracked.ids.tolist()):
-            history = np.vstack([self._nis.get(vid, np.empty((0, bank.n_models))),
-                                 bank.nis[i][None]])[-window:]
-            self._nis[vid] = history
-            nis[i, window - len(history):] = history
-        self._nis = {vid: self._nis[vid] for vid in tracked.ids.tolist()}
         row = self.ego.loc[step]
         ego = np.array([row["x"], row["vx"], row["y"], row["vy"]], dtype=np.float64)
-        action = {1: ACTIONS.index("LANE_LEFT"), -1: ACTIONS.index("LANE_RIGHT")}.get(
-            int(row["side"]), ACTIONS.index("IDLE"))
-        centre = self.lane_width * np.round(ego[2] / self.lane_width)
-        models = candidate_models(s.limits, self.lane_width, centre, self.shape.stiffness,
-                                  self.shape.damping)
-        prediction = predict_bank(bank, s.horizon, s.step)
-        cand = predict_candidates(ego, 1e-4 * np.eye(4), models, bank.Q[0] * (s.step / self.dt),
-                                  s.step, len(prediction.times))
-        risk = assess(prediction, bank.x, nis, ego, action, cand, self.lane_width,
-                      self.lane_centres, s)
-        n = bank.n_tracks
+        action = action_of_side(int(row["side"]))
+        risk = self.assessor.step(tracked.ids, tracked.bank, ego, action)
+        n = tracked.bank.n_tracks
         self.pairs.append(np.column_stack([np.full(n, step), tracked.ids, risk.p_collision,
                                            risk.time_to_conflict, risk.ttc,
                                            risk.time_to_react]))
         self.labels.append(np.column_stack([risk.horizon, risk.expectation, risk.at_fault,
                                             risk.avoidability]).reshape(n, 4))
         self.risk_map.append({"step": step, "ego_action": ACTIONS[action],
-                              **{f"p_{a}": float(p) for a, p in zip(ACTIONS,
-                                                                     risk.map_p_collision,
-                                                                     strict=True)},
-                              **{f"conflict_s_{a}": float(t) for a, t in zip(
-                                  ACTIONS, risk.map_time_to_conflict, strict=True)},
-                              **{f"horizon_{a}": str(h) for a, h in zip(
-                                  ACTIONS, risk.map_horizon, strict=True)}})
+                              **risk_map_row(risk)})
 
     def pair_table(self) -> pd.DataFrame:
         """One row per step and track."""
