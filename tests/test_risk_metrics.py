@@ -10,6 +10,7 @@ from behavior_id.core.risk_metrics import (
     time_headway,
     time_to_collision,
     time_to_react,
+    time_to_react_at,
 )
 
 CAR = np.array([5.0, 2.0])  # length, width [m]
@@ -82,3 +83,17 @@ def test_bad_input_names_the_argument(kwargs, message):
 def test_bad_limits():
     with pytest.raises(ValueError, match="max_braking must be a finite number > 0; got 0"):
         time_to_react(state(0, 30), state(55, 20), CAR, CAR, 0, 3.0, False)
+
+
+def test_time_to_react_at_the_ttc_equals_the_constant_velocity_formula():
+    ego, other = state(0, 30), state(55, 20)
+    ttc = time_to_collision(ego, other, CAR, CAR)
+    for free in (False, True):
+        cv = time_to_react(ego, other, CAR, CAR, 5.0, 4.0, free_lane=free)
+        at = time_to_react_at(ttc, ego, other, CAR, CAR, 5.0, 4.0, free_lane=free)
+        if not free:  # steering: CV needs the current overlap (2 m), here the full clearance
+            assert at == pytest.approx(cv)
+    # a predicted conflict in 1 s, closing at 15 m/s: braking needs 1.5 s, steering 1 s
+    late = time_to_react_at(1.0, state(0, 25), state(12, 10, y=3.0), CAR, CAR, 5.0, 4.0, True)
+    assert late == pytest.approx(max(1.0 - 15 / 10, 1.0 - 1.0))
+    assert time_to_react_at(np.inf, ego, other, CAR, CAR, 5.0, 4.0, True) == np.inf

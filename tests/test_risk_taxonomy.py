@@ -47,8 +47,9 @@ def test_only_when_every_model_fails_and_nan_steps_are_left_out():
     assert unexplained(np.stack([bad, bad], axis=-1))
     with_gap = np.stack([bad, bad], axis=-1)
     with_gap[:4] = np.nan  # one measured step left: its bound is chi2.ppf(.99, 2) = 9.21
-    assert unexplained(with_gap)
-    assert not unexplained(np.full((5, 2), np.nan))  # nothing measured: nothing flagged
+    assert not unexplained(with_gap)  # a new track: not judged before a full window
+    assert unexplained(with_gap, min_steps=1)
+    assert not unexplained(np.full((5, 2), np.nan), min_steps=1)  # nothing measured
 
 
 def test_rules():

@@ -7,6 +7,7 @@ simulated episode can feed banks at every noise level and setting).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
 from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
+from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 
 TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed")
 
@@ -129,7 +131,8 @@ def _ego_drives_itself(env: Any) -> None:
     env.controlled_vehicles = [driver]
 
 
-def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
+def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
+                   actors: Sequence[Any] = ()
                    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Run one episode and record what the ego's sensor sees, and the ego itself.
 
@@ -142,6 +145,7 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
         seed: Reset seed.
         steps: Steps to record after the reset (fewer if the episode ends).
         sensor_range: Sensor range [m].
+        actors: Scripted actors (:mod:`.scripted_actors`) placed after the reset.
 
     Returns:
         Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y`` and the
@@ -152,12 +156,15 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float
     env.reset(seed=seed)
     unwrapped = env.unwrapped
     _ego_drives_itself(unwrapped)
+    scripted = place_actors(unwrapped, actors)
+    dt = 1.0 / float(unwrapped.config["policy_frequency"])
     frame, ids = RoadFrame(unwrapped.road.network), VehicleIds()
     for vehicle in unwrapped.road.vehicles:
         ids.of(vehicle)
     snapshots = [observe(unwrapped, frame, ids, sensor_range)]
     egos = [ego_row(unwrapped, frame, ids)]
-    for _ in range(steps):
+    for k in range(steps):
+        trigger_actors(unwrapped, actors, scripted, k * dt)
         _, _, terminated, truncated, _ = env.step(None)  # the ego acts on its own
         snapshots.append(observe(unwrapped, frame, ids, sensor_range))
         egos.append(ego_row(unwrapped, frame, ids))

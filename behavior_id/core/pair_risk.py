@@ -15,6 +15,9 @@ This puts :mod:`.prediction`, :mod:`.risk_map`, :mod:`.risk_metrics` and
   largest weight; its follower is the nearest vehicle behind in that lane (the ego included).
 * The ego has a free lane beside it when such a lane exists and no vehicle overlaps the ego
   longitudinally there.
+* The time to react is the constant-velocity one where constant velocity sees a collision
+  course, else the one at the predicted time to conflict
+  (:func:`~behavior_id.core.risk_metrics.time_to_react_at`).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from behavior_id.core.risk_map import (
     predict_candidates,
     time_to_conflict,
 )
-from behavior_id.core.risk_metrics import time_to_collision, time_to_react
+from behavior_id.core.risk_metrics import time_to_collision, time_to_react, time_to_react_at
 from behavior_id.core.risk_taxonomy import (
     avoidability_label,
     crossed_divider,
@@ -163,6 +166,10 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
     free = _free_lane(ego, others, lane_width, lane_centres, limits.length)
     ttr = time_to_react(ego, others, size, size, limits.max_braking, limits.max_lateral_accel,
                         free)
+    # conflicts that constant velocity does not see: react before the predicted conflict
+    ttr = np.where(np.isfinite(ttr), ttr, time_to_react_at(
+        conflict[ego_action], ego, others, size, size, limits.max_braking,
+        limits.max_lateral_accel, free))
     # expectation
     rules = stopped_in_travel_lane(np.hypot(others[:, 1], others[:, 3]),
                                    _in_travel_lane(others[:, 2], lane_width, lane_centres),

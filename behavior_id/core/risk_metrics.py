@@ -19,6 +19,12 @@ aligned with the lane, of length ``L`` and width ``W`` [m]. With ``dx = x_o - x_
   ``t_steer = TTC - t_y``. The time to react is the later of the two (``-inf`` for a way that
   is not open: braking does not help against a follower, steering needs a free lane), and
   ``inf`` off a collision course. Negative means the collision can no longer be avoided.
+* **Time to react at a predicted conflict** (:func:`time_to_react_at`): the same with the
+  conflict time ``t_c`` of a prediction in place of the TTC, for conflicts that constant
+  velocity does not see (a vehicle steering into the ego's lane). Braking must start while the
+  remaining distance ``c (t_c - t)`` still covers ``c^2 / (2 b)``: ``t_brake = t_c - c / (2 b)``,
+  which is the formula above when ``t_c`` is the TTC. Steering needs the full clearance
+  ``d = (W_e + W_o) / 2``: ``t_steer = t_c - sqrt(2 d / a_y)``.
 """
 
 from __future__ import annotations
@@ -102,3 +108,21 @@ def time_to_react(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
     t_steer = np.where(np.asarray(free_lane, bool),
                        ttc - np.sqrt(2 * np.maximum(overlap, 0.0) / a_y), -np.inf)
     return np.where(course, np.maximum(t_brake, t_steer), np.inf)
+
+
+def time_to_react_at(t_conflict: np.ndarray, ego: np.ndarray, other: np.ndarray,
+                     ego_size: np.ndarray, other_size: np.ndarray, max_braking: float,
+                     max_lateral_accel: float, free_lane: np.ndarray | bool) -> np.ndarray:
+    """Latest time [s] ``(...)`` to avoid a conflict predicted at ``t_conflict`` [s].
+
+    See the module docstring; ``inf`` where ``t_conflict`` is ``inf``.
+    """
+    b = positive_scalar("max_braking", max_braking)
+    a_y = positive_scalar("max_lateral_accel", max_lateral_accel)
+    dx, _, _, closing, _ = _pair(ego, other, ego_size, other_size)
+    t_c = np.asarray(t_conflict, dtype=np.float64)
+    clearance = 0.5 * (np.asarray(ego_size)[..., 1] + np.asarray(other_size)[..., 1])
+    t_brake = np.where((dx > 0) & (closing > 0), t_c - closing / (2 * b), -np.inf)
+    t_steer = np.where(np.asarray(free_lane, bool), t_c - np.sqrt(2 * clearance / a_y),
+                       -np.inf)
+    return np.where(np.isfinite(t_c), np.maximum(t_brake, t_steer), np.inf)

@@ -52,13 +52,17 @@ def nis_bound(window: int, measurement_dim: int = 2, quantile: float = QUANTILE)
     return float(chi2.ppf(quantile, measurement_dim * window) / window)
 
 
-def unexplained(nis: np.ndarray, quantile: float = QUANTILE) -> np.ndarray:
+def unexplained(nis: np.ndarray, quantile: float = QUANTILE, min_steps: int | None = None
+                ) -> np.ndarray:
     """Whether no model explains the measurements over the window.
 
     Args:
         nis: NIS history ``(..., W, M)`` of the last ``W`` steps of ``M`` models; NaN steps
             (no measurement) are left out of a model's average.
         quantile: Quantile of the chi-square bound.
+        min_steps: Measured steps a model needs before it can be judged (default ``W``: a
+            full window, so that a new track's first innovations, from its prior, do not
+            count).
 
     Returns:
         ``(...)``: True where the best model's average NIS exceeds its chi-square bound.
@@ -68,9 +72,10 @@ def unexplained(nis: np.ndarray, quantile: float = QUANTILE) -> np.ndarray:
         raise ValueError(f"nis must have shape (..., W, M); got {nis.shape}")
     counts = np.sum(np.isfinite(nis), axis=-2)
     sums = np.nansum(nis, axis=-2)
+    need = nis.shape[-2] if min_steps is None else max(int(min_steps), 1)
     k = np.maximum(counts, 1)
     bound = chi2.ppf(quantile, 2 * k) / k  # nis_bound, for every window length at once
-    excess = np.where(counts > 0, sums / k - bound, -np.inf)
+    excess = np.where(counts >= need, sums / k - bound, -np.inf)
     return np.all(excess > 0, axis=-1)
 
 

@@ -40,6 +40,9 @@ from behavior_id.study_figures import plot_traffic
 from behavior_id.summary_table import markdown
 
 MAIN_VARIANT = "lane_target"
+#: Columns of a lane-change event's detection row (before the run's tags).
+DETECTION_COLUMNS = ["vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s", "tracked_s",
+                     "detected_s", "latency_s", "before_crossing", "lead_s", "predicted"]
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
 CALIBRATION_SEED0 = 100_000
 
@@ -62,6 +65,87 @@ class LaneChangeSetting:
         for name in ("tau_lateral", "tau_heading"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
+
+
+ACTOR_KINDS = ("cut_in", "stopped", "parked")
+
+
+@dataclass(frozen=True)
+class Actor:
+    """A scripted vehicle (:mod:`behavior_id.adapters.scripted_actors`).
+
+    Attributes:
+        kind: ``cut_in``, ``stopped`` (broken down in a travel lane) or ``parked`` (on the
+            shoulder).
+        lane: Lanes to the ego's left (+) or right (-) where it is placed (not for parked).
+        ahead: Distance ahead of the ego [m].
+        speed: Initial and target speed [m/s] (a cut-in's).
+        at: Time at which a cut-in steers into the ego's lane [s].
+    """
+
+    kind: str
+    lane: int = 0
+    ahead: float = 50.0
+    speed: float = 20.0
+    at: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ACTOR_KINDS:
+            raise ValueError(f"kind must be one of {ACTOR_KINDS}; got {self.kind!r}")
+        if self.kind == "cut_in" and self.lane == 0:
+            raise ValueError("a cut_in actor needs lane != 0 (it starts beside the ego)")
+        if not self.speed >= 0 or not self.at >= 0:
+            raise ValueError(f"speed and at must be >= 0; got {self.speed!r}, {self.at!r}")
+
+
+@dataclass(frozen=True)
+class ExpectedRisk:
+    """A risk class a scenario must produce (tested).
+
+    Without ``action``: at least one risk event of this class (the ego's own maneuver against
+    another vehicle). With ``action``: at least one step of ``risk_map.csv`` at which that
+    candidate maneuver of the ego carries this horizon and expectation.
+
+    Attributes:
+        horizon: ``near_term`` or ``long_horizon``.
+        expectation: ``expected`` or ``unexpected``.
+        at_fault: ``other`` or ``ego``; empty: either.
+        avoidability: ``avoidable`` or ``inevitable`` (near-term only); empty: either.
+        action: A candidate of the risk map (``LANE_LEFT``, ``IDLE``, ...), or empty.
+    """
+
+    horizon: str
+    expectation: str
+    at_fault: str = ""
+    avoidability: str = ""
+    action: str = ""
+
+    def __post_init__(self) -> None:
+        allowed = {"horizon": ("near_term", "long_horizon"),
+                   "expectation": ("expected", "unexpected"),
+                   "at_fault": ("", "other", "ego"),
+                   "avoidability": ("", "avoidable", "inevitable")}
+        from behavior_id.core.risk_map import ACTIONS
+
+        allowed["action"] = ("", *ACTIONS)
+        for name, values in allowed.items():
+            if getattr(self, name) not in values:
+                raise ValueError(f"{name} must be one of {values}; got {getattr(self, name)!r}")
+        if self.action and (self.at_fault or self.avoidability):
+            raise ValueError("an expectation on a risk-map action takes no at_fault or "
+                             "avoidability")
+
+    def found_in(self, events: pd.DataFrame, risk_map: pd.DataFrame) -> bool:
+        """Whether some risk event (or, with ``action``, some risk-map step) has this class."""
+        if self.action:
+            return bool(((risk_map[f"horizon_{self.action}"] == self.horizon)
+                         & (risk_map[f"expectation_{self.action}"] == self.expectation)).any())
+        hit = (events["horizon"] == self.horizon) & (events["expectation"] == self.expectation)
+        if self.at_fault:
+            hit &= events["at_fault"] == self.at_fault
+        if self.avoidability:
+            hit &= events["avoidability"] == self.avoidability
+        return bool(hit.any())
 
 
 @dataclass(frozen=True)
@@ -94,6 +178,8 @@ class Scenario:
         env_config: highway-env configuration overrides (unknown keys are rejected).
         bank: Bank parameters.
         risk: Risk assessment settings (prediction horizon, thresholds, the ego's limits).
+        actors: Scripted vehicles placed around the ego.
+        expect: Risk classes the scenario must produce.
         seeds: Episodes per lane-change setting (seeds ``0 .. seeds - 1``).
         duration: Episode length [s].
         frequency: Simulation and observation frequency [Hz]; the sampling time is its inverse.
@@ -113,6 +199,8 @@ class Scenario:
     env_config: dict[str, Any] = field(default_factory=dict)
     bank: ManeuverBankConfig = field(default_factory=ManeuverBankConfig)
     risk: RiskSettings = field(default_factory=RiskSettings)
+    actors: tuple[Actor, ...] = ()
+    expect: tuple[ExpectedRisk, ...] = ()
     seeds: int = 20
     duration: float = 40.0
     frequency: float = 10.0
@@ -187,7 +275,8 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
     out = []
     for seed in tqdm(seeds, desc=f"{scenario.scenario}/{setting.name} simulate", unit="episode",
                      disable=not progress):
-        seen, own = record_episode(env, seed, scenario.steps, scenario.sensor_range)
+        seen, own = record_episode(env, seed, scenario.steps, scenario.sensor_range,
+                                   scenario.actors)
         rows = pd.DataFrame(seen).sort_values(["vehicle", "step"], kind="stable")
         out.append((seed, rows, lane_width, pd.DataFrame(own)))
     env.close()
@@ -355,8 +444,9 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
         lo, hi = starts[v], ends[v]
         alarms += false_alarms(weights_all[lo:hi], straight[lo:hi], scenario.threshold)
     counts = confusion(true_model[age >= warmup], weights_all[age >= warmup])
-    return (pd.DataFrame(rows), {"alarms": alarms, "straight_min": straight.sum() * dt / 60},
-            counts, pd.Series(true_model, index=estimates.index))
+    return (pd.DataFrame(rows, columns=DETECTION_COLUMNS),
+            {"alarms": alarms, "straight_min": straight.sum() * dt / 60}, counts,
+            pd.Series(true_model, index=estimates.index))
 
 
 def _quantile(values: pd.Series, q: float) -> float:

@@ -31,12 +31,18 @@ EVENT_COLUMNS = ["ego_id", "other_id", "start_s", "end_s", "min_ttc_s", "max_p_c
 
 
 def risk_map_row(risk: PairRisk) -> dict[str, float | str]:
-    """The risk map as flat columns: ``p_<ACTION>``, ``conflict_s_<ACTION>``, ``horizon_``."""
+    """The risk map as flat columns.
+
+    Per action: ``p_<ACTION>``, ``conflict_s_<ACTION>``, ``horizon_<ACTION>`` and
+    ``expectation_<ACTION>``.
+    """
     return {**{f"p_{a}": float(p) for a, p in zip(ACTIONS, risk.map_p_collision, strict=True)},
             **{f"conflict_s_{a}": float(t) for a, t in zip(ACTIONS, risk.map_time_to_conflict,
                                                            strict=True)},
             **{f"horizon_{a}": str(h) for a, h in zip(ACTIONS, risk.map_horizon,
-                                                      strict=True)}}
+                                                      strict=True)},
+            **{f"expectation_{a}": str(e) for a, e in zip(ACTIONS, risk.map_expectation,
+                                                          strict=True)}}
 
 
 class RiskRecorder:
