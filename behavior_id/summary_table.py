@@ -44,3 +44,18 @@ def markdown(summary: pd.DataFrame, maneuver: str = "all") -> str:
                  _number(r["false_alarms_per_vehicle_min"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+RISK_COLUMNS = ("setting", "noise", "horizon", "expectation", "at fault", "avoidability",
+                "events", "collisions")
+
+
+def risk_markdown(risk_summary: pd.DataFrame) -> str:
+    """``risk_summary.csv`` as a Markdown table, one row per taxonomy class and cell."""
+    lines = ["| " + " | ".join(RISK_COLUMNS) + " |", "|" + "---|" * len(RISK_COLUMNS)]
+    for r in risk_summary.to_dict("records"):
+        cells = [r["setting"], r["noise"], r["horizon"], r["expectation"], r["at_fault"],
+                 r["avoidability"] if isinstance(r["avoidability"], str) else "",
+                 str(int(r["events"])), str(int(r["collisions"]))]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -35,6 +35,7 @@ def test_scenario_produces_its_stated_labels(name, tmp_path):
     risk_map = pd.read_csv(tmp_path / "risk_map.csv", keep_default_na=False)
     for expected in scenario.expect:
         assert expected.found_in(events, risk_map), (expected, events.to_string())
+    assert pd.read_csv(tmp_path / "expectations.csv")["found"].all()
     summary = pd.read_csv(tmp_path / "risk_summary.csv", keep_default_na=False)
     assert summary["events"].sum() == len(events)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 
-from behavior_id.summary_table import markdown
+from behavior_id.summary_table import markdown, risk_markdown
 
 
 def test_rows_numbers_and_missing_values():
@@ -18,3 +18,15 @@ def test_rows_numbers_and_missing_values():
     assert lines[2] == ("| realistic | white_5cm | lane_target | 87 | 99 | 98 | "
                         "0.5 [0.25, \u2013] | 60 | 80 | 0 | 0.04 |")
     assert len(markdown(frame, "left").splitlines()) == 3
+
+
+def test_risk_table_rows():
+    frame = pd.DataFrame([{"setting": "fast", "noise": "white_5cm", "horizon": "near_term",
+                           "expectation": "expected", "at_fault": "other",
+                           "avoidability": "avoidable", "events": 3, "collisions": 1},
+                          {"setting": "fast", "noise": "white_5cm", "horizon": "long_horizon",
+                           "expectation": "expected", "at_fault": "ego",
+                           "avoidability": np.nan, "events": 2, "collisions": 0}])
+    lines = risk_markdown(frame).splitlines()
+    assert lines[2] == "| fast | white_5cm | near_term | expected | other | avoidable | 3 | 1 |"
+    assert lines[3] == "| fast | white_5cm | long_horizon | expected | ego |  | 2 | 0 |"

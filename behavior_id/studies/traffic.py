@@ -11,6 +11,7 @@ Bank variants: see :mod:`behavior_id.core.maneuver_bank`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +38,7 @@ from behavior_id.core.traffic_metrics import (
 )
 from behavior_id.studies.traffic_risk import RiskRecorder, summarize_risk
 from behavior_id.study_figures import plot_traffic
-from behavior_id.summary_table import markdown
+from behavior_id.summary_table import markdown, risk_markdown
 
 MAIN_VARIANT = "lane_target"
 #: Columns of a lane-change event's detection row (before the run's tags).
@@ -515,9 +516,10 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     """Run the scenario and write its tables and figures into ``out_dir``.
 
     Tables: ``events.csv``, ``summary.csv`` (and as Markdown, ``summary.md``), ``tracks.csv``,
-    ``confusion.csv``, ``risk_events.csv``, ``risk_summary.csv`` and ``risk_map.csv`` (the
-    ego's candidates per step, first seed and noise level); figures:
-    ``lane_change_weights.png`` and ``variants.png``.
+    ``confusion.csv``, ``risk_events.csv``, ``risk_summary.csv`` (and ``risk_summary.md``),
+    ``risk_map.csv`` (the ego's candidates per step, first seed and noise level) and, for a
+    scenario that states expected risk classes, ``expectations.csv`` (each with whether the
+    run produced it); figures: ``lane_change_weights.png`` and ``variants.png``.
 
     Args:
         scenario: The scenario.
@@ -578,12 +580,19 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     front = ["scenario", "setting", "noise", "seed"]
     risk_events = risk_events[front + [c for c in risk_events.columns if c not in front]]
     write_csv(risk_events, out / "risk_events.csv")
-    write_csv(summarize_risk(risk_events, front[:3]), out / "risk_summary.csv")
+    risk_summary = summarize_risk(risk_events, front[:3])
+    write_csv(risk_summary, out / "risk_summary.csv")
+    write_text(risk_markdown(risk_summary), out / "risk_summary.md")
+    maps = pd.DataFrame()
     if map_tables:
         maps = pd.concat(map_tables, ignore_index=True)
         maps.insert(len(front), "t_s", maps.pop("step") * scenario.dt)
-        write_csv(maps[front + [c for c in maps.columns if c not in front]],
-                  out / "risk_map.csv")
+        maps = maps[front + [c for c in maps.columns if c not in front]]
+        write_csv(maps, out / "risk_map.csv")
+    if scenario.expect:
+        found = [{**dataclasses.asdict(e), "found": e.found_in(risk_events, maps)}
+                 for e in scenario.expect]
+        write_csv(pd.DataFrame(found), out / "expectations.csv")
     if track_tables:
         write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")
     plot_traffic(out, f"{scenario.scenario}: {n_seeds} episodes per setting, "
