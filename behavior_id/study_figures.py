@@ -154,8 +154,10 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
                                 "false alarms\n[per vehicle-min]"), strict=True):
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8, ncols=len(variants))
-    axes[0].set_title(title, fontsize=9)
+    axes[0].set_ylim(0, 105)
+    axes[0].legend(fontsize=8, ncols=len(variants), loc="lower center",
+                   bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.suptitle(title, fontsize=9)
     axes[-1].set_xticks(x, [f"{s}\n{n}" for s, n in cells], fontsize=8)
     written.append(write_with(out / "variants.png",
                               lambda tmp: fig.savefig(tmp, format="png", dpi=120)))
