@@ -82,3 +82,30 @@ def test_far_vehicles_are_gated_out_and_the_map_covers_every_candidate():
 def test_settings_reject_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         RiskSettings(**kwargs)
+
+
+def test_nis_windows_follow_tracks_by_id_as_they_come_and_go():
+    from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+    from behavior_id.core.pair_risk import RiskAssessor
+
+    settings = RiskSettings(step=0.5, nis_window=3)
+    tracked = ManeuverBankConfig().build("lane_target", DT, WIDTH, LaneChangeShape(), 0.05)
+    assessor = RiskAssessor(settings, WIDTH, LANES, K_Y, K_V)
+    rng = np.random.default_rng(0)
+    seen = {}  # id -> list of NIS rows, the reference
+    plan = [[1, 2], [1, 2, 3], [2, 3], [2, 3, 4], [3, 4], [1, 3, 4]]
+    for k, ids in enumerate(plan):
+        ids = np.array(ids)
+        z = np.column_stack([10.0 * ids + 2.5 * k, rng.normal(-4.0, 0.05, len(ids))])
+        tracked.update(ids, z)
+        assessor.step(tracked.ids, tracked.bank, np.array([0.0, 25.0, -4.0, 0.0]), 1)
+        for i, vid in enumerate(tracked.ids.tolist()):
+            seen[vid] = ([*seen.get(vid, []), tracked.bank.nis[i]] if vid in
+                         assessor._history_ids.tolist() else [tracked.bank.nis[i]])
+        for gone in set(seen) - set(tracked.ids.tolist()):
+            del seen[gone]
+        for i, vid in enumerate(tracked.ids.tolist()):
+            want = np.full((3, 3), np.nan)
+            rows = np.array(seen[vid][-3:])
+            want[3 - len(rows):] = rows
+            np.testing.assert_array_equal(assessor._history[i], want)

@@ -261,11 +261,13 @@ class RiskAssessor:
         self.lane_width = positive_scalar("lane_width", lane_width)
         self.lane_centres = np.asarray(lane_centres, dtype=np.float64)
         self.stiffness, self.damping = stiffness, damping
-        self._nis: dict[int, np.ndarray] = {}
+        self.reset()
 
     def reset(self) -> None:
         """Forget every track's history."""
-        self._nis = {}
+        self._history_ids = np.empty(0, dtype=np.int64)
+        self._history = np.empty((0, self.settings.nis_window, 0))
+        self._candidates: dict[float, list] = {}
 
     def step(self, ids: np.ndarray, bank: MMAEBank, ego: np.ndarray, ego_action: int
              ) -> PairRisk:
@@ -281,18 +283,24 @@ class RiskAssessor:
             The pair risks and the risk map.
         """
         s, window = self.settings, self.settings.nis_window
-        nis = np.full((bank.n_tracks, window, bank.n_models), np.nan)
-        kept = {}
-        for i, vid in enumerate(np.asarray(ids).tolist()):
-            history = np.vstack([self._nis.get(vid, np.empty((0, bank.n_models))),
-                                 bank.nis[i][None]])[-window:]
-            kept[vid] = history
-            nis[i, window - len(history):] = history
-        self._nis = kept
+        ids = np.asarray(ids, dtype=np.int64)
+        # shift every track's NIS window by one step, matching tracks by id
+        nis = np.full((len(ids), window, bank.n_models), np.nan)
+        if self._history_ids.size:
+            order = np.argsort(self._history_ids)
+            pos = np.searchsorted(self._history_ids, ids, sorter=order)
+            pos = order[np.minimum(pos, len(order) - 1)]
+            known = self._history_ids[pos] == ids
+            nis[known, :-1] = self._history[pos[known], 1:]
+        nis[:, -1] = bank.nis
+        self._history_ids, self._history = ids.copy(), nis
         ego = np.asarray(ego, dtype=np.float64)
         centre = self.lane_width * np.round(ego[2] / self.lane_width)
-        models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
-                                  self.damping)
+        models = self._candidates.get(float(centre))
+        if models is None:  # one set per lane
+            models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
+                                      self.damping)
+            self._candidates[float(centre)] = models
         prediction = predict_bank(bank, s.horizon, s.step)
         # the ego knows its state; its candidates get the lane-keeping model's noise
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,

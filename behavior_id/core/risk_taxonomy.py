@@ -20,6 +20,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.stats import chi2
 
@@ -74,9 +76,19 @@ def unexplained(nis: np.ndarray, quantile: float = QUANTILE, min_steps: int | No
     sums = np.nansum(nis, axis=-2)
     need = nis.shape[-2] if min_steps is None else max(int(min_steps), 1)
     k = np.maximum(counts, 1)
-    bound = chi2.ppf(quantile, 2 * k) / k  # nis_bound, for every window length at once
+    bound = _bounds(nis.shape[-2], float(quantile))[k]  # nis_bound for each count
     excess = np.where(counts >= need, sums / k - bound, -np.inf)
     return np.all(excess > 0, axis=-1)
+
+
+@lru_cache(maxsize=64)
+def _bounds(window: int, quantile: float) -> np.ndarray:
+    """``nis_bound(k)`` for ``k = 0 .. window`` (index 0 unused), computed once per window."""
+    k = np.arange(window + 1)
+    out = np.full(window + 1, np.inf)
+    out[1:] = chi2.ppf(quantile, 2 * k[1:]) / k[1:]
+    out.setflags(write=False)
+    return out
 
 
 def stopped_in_travel_lane(speed: np.ndarray, in_travel_lane: np.ndarray,
