@@ -109,3 +109,32 @@ def test_nis_windows_follow_tracks_by_id_as_they_come_and_go():
             rows = np.array(seen[vid][-3:])
             want[3 - len(rows):] = rows
             np.testing.assert_array_equal(assessor._history[i], want)
+
+
+def test_a_gated_prediction_gives_the_same_risk_as_a_full_one():
+    from behavior_id.core.pair_risk import gated
+
+    others = np.array([[400.0, 0.0, -4.0, 0.0], [130.0, 0.0, -4.0, 0.0],
+                       [12.0, 17.0, -1.6, -1.0]])
+    weights = np.array([[0.98, 0.01, 0.01], [0.98, 0.01, 0.01], [0.01, 0.01, 0.98]])
+    bank = MMAEBank(lane_target_models(WIDTH, K_Y, K_V), DT, Q, 0.0025 * np.eye(2), others,
+                    np.diag([0.01, 0.01, 0.001, 0.001]), n_tracks=3)
+    bank.set_starts(np.repeat(WIDTH * np.round(others[:, 2:3] / WIDTH), 3, axis=1))
+    bank.set_log_weights(np.log(weights))
+    ego = np.array([0.0, 25.0, -4.0, 0.0])
+    near = gated(others, ego, SETTINGS.gate)
+    assert near.tolist() == [1, 2]
+    models = candidate_models(EgoLimits(), WIDTH, -4.0, K_Y, K_V)
+    full = predict_bank(bank, SETTINGS.horizon, SETTINGS.step)
+    cand = predict_candidates(ego, 1e-4 * np.eye(4), models, Q, SETTINGS.step, len(full.times))
+    history = np.ones((3, SETTINGS.nis_window, 3))
+    a = assess(full, others, history, ego, IDLE, cand, WIDTH, LANES, SETTINGS)
+    b = assess(predict_bank(bank, SETTINGS.horizon, SETTINGS.step, near), others, history, ego,
+               IDLE, cand, WIDTH, LANES, SETTINGS, weights=bank.weights)
+    for field in ("p_collision", "time_to_conflict", "time_to_react", "map_p_collision"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    for field in ("horizon", "expectation", "at_fault", "avoidability", "map_horizon"):
+        assert getattr(a, field).tolist() == getattr(b, field).tolist()
+    with pytest.raises(ValueError, match="weights must have one row per vehicle"):
+        assess(predict_bank(bank, SETTINGS.horizon, SETTINGS.step, near), others, history, ego,
+               IDLE, cand, WIDTH, LANES, SETTINGS)

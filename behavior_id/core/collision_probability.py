@@ -14,16 +14,17 @@ outer one is Gauss-Legendre quadrature over ``[-a, a]`` clipped to ``mu_x +- 9 s
 where the density lives, so that a narrow density is resolved however wide the rectangle is,
 and cut where ``m(x) = +-b``, where the inner probability steps.
 When ``S_xy = 0`` (the lane-target models never couple the longitudinal and lateral blocks)
-the integral factors into two 1-D normal probabilities, computed directly. This replaces the
-paper's Drezner (1978) series: it is exact for ``S_xy = 0`` up to the
-quadrature, vectorised, and agrees with :func:`scipy.stats.multivariate_normal.cdf` and with
-Monte Carlo sampling in the tests.
+the integral factors into two 1-D normal probabilities, computed directly. The kernels are
+numba-compiled loops. This replaces the paper's Drezner (1978) series; it agrees with
+:func:`scipy.stats.multivariate_normal.cdf` and with Monte Carlo sampling in the tests.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.special import ndtr
+from numba import njit
 
 from behavior_id.core.argument_checks import show
 
@@ -64,48 +65,80 @@ def rectangle_probability(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarr
     if np.any(sxx <= 0) or np.any(cond <= 0):
         raise ValueError(f"cov must be positive definite; got {show(cov)}")
     batch = np.broadcast_shapes(mean.shape[:-1], cov.shape[:-2], half_size.shape[:-1])
-    mean = np.broadcast_to(mean, (*batch, 2)).reshape(-1, 2)
-    cov = np.broadcast_to(cov, (*batch, 2, 2)).reshape(-1, 2, 2)
-    half_size = np.broadcast_to(half_size, (*batch, 2)).reshape(-1, 2)
+    mean = np.ascontiguousarray(np.broadcast_to(mean, (*batch, 2)).reshape(-1, 2))
+    cov = np.ascontiguousarray(np.broadcast_to(cov, (*batch, 2, 2)).reshape(-1, 2, 2))
+    half_size = np.ascontiguousarray(np.broadcast_to(half_size, (*batch, 2)).reshape(-1, 2))
     p = np.empty(len(mean))
-    coupled = np.abs(cov[:, 0, 1]) > 1e-12 * np.sqrt(cov[:, 0, 0] * cov[:, 1, 1])
-    free = ~coupled
-    if free.any():  # P = P(|d_x| <= a) P(|d_y| <= b)
-        m, h = mean[free], half_size[free]
-        sd = np.sqrt(np.stack([cov[free, 0, 0], cov[free, 1, 1]], axis=-1))
-        p[free] = np.prod(ndtr((h - m) / sd) - ndtr((-h - m) / sd), axis=-1)
-    if coupled.any():
-        p[coupled] = _quadrature(mean[coupled], cov[coupled], half_size[coupled])
-    return np.clip(p, 0.0, 1.0).reshape(batch)
+    rectangle_kernel(mean, cov, half_size, p)
+    return p.reshape(batch)
 
 
-def _quadrature(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarray) -> np.ndarray:
-    """The outer integral by Gauss-Legendre quadrature (module docstring), rows ``(N,)``."""
-    sxx, sxy, syy = cov[..., 0, 0], cov[..., 0, 1], cov[..., 1, 1]
-    cond = syy - sxy * sxy / sxx
-    mx, my = mean[..., 0], mean[..., 1]
-    a, b = half_size[..., 0], half_size[..., 1]
-    sx = np.sqrt(sxx)
-    s = np.sqrt(cond)
+@njit(cache=True)
+def _phi(x: float) -> float:
+    """Standard normal CDF."""
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+@njit(cache=True)
+def rectangle_scalar(mx: float, my: float, sxx: float, sxy: float, syy: float, a: float,
+                     b: float) -> float:
+    """``P(|d_x| <= a, |d_y| <= b)`` for one Gaussian (module docstring), clipped to [0, 1]."""
+    sx = math.sqrt(sxx)
+    if abs(sxy) <= 1e-12 * math.sqrt(sxx * syy):  # P(|d_x| <= a) P(|d_y| <= b)
+        sy = math.sqrt(syy)
+        p = ((_phi((a - mx) / sx) - _phi((-a - mx) / sx))
+             * (_phi((b - my) / sy) - _phi((-b - my) / sy)))
+        return min(max(p, 0.0), 1.0)
     k = sxy / sxx  # slope of E[d_y | d_x = x]
-    lo = np.maximum(-a, mx - SPAN * sx)
-    hi = np.maximum(lo, np.minimum(a, mx + SPAN * sx))
-    # break the outer interval where E[d_y | x] crosses the rectangle's edges +-b: there the
-    # inner probability steps (sharply when the correlation is high)
-    safe_k = np.where(np.abs(k) > 0, k, 1.0)
-    edges = np.where(np.abs(k)[..., None] > 0,
-                     mx[..., None] + (np.stack([-b, b], axis=-1) - my[..., None])
-                     / safe_k[..., None], lo[..., None])
-    cuts = np.sort(np.concatenate([lo[..., None], np.clip(edges, lo[..., None],
-                                                          hi[..., None]), hi[..., None]],
-                                  axis=-1), axis=-1)
-    c = 0.5 * (cuts[..., 1:] + cuts[..., :-1])  # (..., 3) pieces: x = c + h t
-    h = 0.5 * (cuts[..., 1:] - cuts[..., :-1])
-    x = c[..., None] + h[..., None] * _X  # (..., 3, NODES)
-    mx_, sx_ = mx[..., None, None], sx[..., None, None]
-    density = np.exp(-0.5 * ((x - mx_) / sx_) ** 2) / (np.sqrt(2 * np.pi) * sx_)
-    m = my[..., None, None] + k[..., None, None] * (x - mx_)  # E[d_y | d_x = x]
-    b_, s_ = b[..., None, None], s[..., None, None]
-    inner = ndtr((b_ - m) / s_) - ndtr((-b_ - m) / s_)
-    p = np.sum(h * np.sum(_W * density * inner, axis=-1), axis=-1)
-    return p
+    s = math.sqrt(syy - sxy * k)
+    lo = max(-a, mx - SPAN * sx)
+    hi = max(lo, min(a, mx + SPAN * sx))
+    # cut where E[d_y | x] crosses +-b: the inner probability steps there
+    e1 = min(max(mx + (-b - my) / k, lo), hi)
+    e2 = min(max(mx + (b - my) / k, lo), hi)
+    cuts = (lo, min(e1, e2), max(e1, e2), hi)
+    total = 0.0
+    for piece in range(3):
+        c = 0.5 * (cuts[piece + 1] + cuts[piece])
+        h = 0.5 * (cuts[piece + 1] - cuts[piece])
+        if h <= 0.0:
+            continue
+        acc = 0.0
+        for j in range(NODES):
+            x = c + h * _X[j]
+            density = math.exp(-0.5 * ((x - mx) / sx) ** 2) / (math.sqrt(2 * math.pi) * sx)
+            m = my + k * (x - mx)
+            acc += _W[j] * density * (_phi((b - m) / s) - _phi((-b - m) / s))
+        total += h * acc
+    return min(max(total, 0.0), 1.0)
+
+
+@njit(cache=True)
+def rectangle_kernel(mean: np.ndarray, cov: np.ndarray, half_size: np.ndarray,
+                     out: np.ndarray) -> None:
+    """:func:`rectangle_scalar` over ``N`` rows: ``(N, 2)``, ``(N, 2, 2)``, ``(N, 2)``."""
+    for i in range(mean.shape[0]):
+        out[i] = rectangle_scalar(mean[i, 0], mean[i, 1], cov[i, 0, 0], cov[i, 0, 1],
+                                  cov[i, 1, 1], half_size[i, 0], half_size[i, 1])
+
+
+@njit(cache=True)
+def mixture_kernel(ego_pos: np.ndarray, ego_cov: np.ndarray, pos: np.ndarray,
+                   cov: np.ndarray, weights: np.ndarray, a: float, b: float,
+                   out: np.ndarray) -> None:
+    """``out[c, i, t] = sum_j w_ij P(rectangle; pos_ijt - ego_ct, cov_ijt + ego_cov_ct)``.
+
+    Shapes: ``ego_pos (C, H, 2)``, ``ego_cov (C, H, 2, 2)``, ``pos (n, M, H, 2)``,
+    ``cov (n, M, H, 2, 2)``, ``weights (n, M)``, ``out (C, n, H)``.
+    """
+    for c in range(ego_pos.shape[0]):
+        for i in range(pos.shape[0]):
+            for t in range(pos.shape[2]):
+                acc = 0.0
+                for j in range(pos.shape[1]):
+                    acc += weights[i, j] * rectangle_scalar(
+                        pos[i, j, t, 0] - ego_pos[c, t, 0], pos[i, j, t, 1] - ego_pos[c, t, 1],
+                        cov[i, j, t, 0, 0] + ego_cov[c, t, 0, 0],
+                        cov[i, j, t, 0, 1] + ego_cov[c, t, 0, 1],
+                        cov[i, j, t, 1, 1] + ego_cov[c, t, 1, 1], a, b)
+                out[c, i, t] = acc

@@ -129,11 +129,13 @@ class PairRisk:
 
 def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.ndarray,
            ego_action: int, candidates: tuple[np.ndarray, np.ndarray], lane_width: float,
-           lane_centres: np.ndarray, settings: RiskSettings) -> PairRisk:
+           lane_centres: np.ndarray, settings: RiskSettings,
+           weights: np.ndarray | None = None) -> PairRisk:
     """Assess every pair and the risk map at one step.
 
     Args:
-        prediction: Predictions of the ``n`` others (at ``settings.step``).
+        prediction: Predictions of the ``n`` others (at ``settings.step``), or of the gated
+            ones only (:func:`gated`), in their order.
         others: Their combined state estimates ``(n, 4)``.
         nis: Their NIS history ``(n, W, M)`` (NaN where not measured).
         ego: The ego's state ``(4,)``.
@@ -143,6 +145,8 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
         lane_width: Lane width [m].
         lane_centres: Lateral positions of the travel lanes' centres ``(K,)`` [m].
         settings: The settings.
+        weights: Model weights of all ``n`` others ``(n, M)``; needed when the prediction
+            covers the gated ones only.
 
     Returns:
         The pair risks and the risk map.
@@ -154,11 +158,16 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
     means, covs = candidates
     c = means.shape[0]
     p = np.zeros((c, n, len(prediction.times)))
-    near = np.flatnonzero(np.abs(others[:, 0] - ego[0]) <= settings.gate)
+    near = gated(others, ego, settings.gate)
+    full_weights = prediction.weights if weights is None else np.asarray(weights, np.float64)
+    if len(full_weights) != n:
+        raise ValueError(f"weights must have one row per vehicle ({n}); got "
+                         f"{len(full_weights)} (pass weights with a gated prediction)")
+    if len(prediction.weights) == n:  # a prediction of every track: keep the gated ones
+        prediction = Prediction(prediction.times, prediction.weights[near],
+                                prediction.means[near], prediction.covs[near])
     if near.size:
-        sub = Prediction(prediction.times, prediction.weights[near], prediction.means[near],
-                         prediction.covs[near])
-        p[:, near] = collision_probability(means, covs, sub, size)
+        p[:, near] = collision_probability(means, covs, prediction, size)
     conflict = time_to_conflict(p, prediction.times, settings.p_min)  # (C, n)
     p_max = p.max(axis=-1, initial=0.0)
     # constant-velocity metrics of the current estimates
@@ -174,7 +183,7 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
     rules = stopped_in_travel_lane(np.hypot(others[:, 1], others[:, 3]),
                                    _in_travel_lane(others[:, 2], lane_width, lane_centres),
                                    settings.stop_speed)
-    target = _target_lane(others, prediction.weights, lane_width)
+    target = _target_lane(others, full_weights, lane_width)
     rules |= _forces_follower(others, ego, target, lane_width, settings.safe_braking,
                               limits.length)
     if settings.divider_y is not None:
@@ -194,6 +203,11 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
         map_p_collision=p_max.max(axis=1, initial=0.0), map_time_to_conflict=map_conflict,
         map_horizon=horizon_label(map_conflict, settings.response_time, settings.horizon),
         map_expectation=(expectation[worst] if n else np.full(c, "expected")))
+
+
+def gated(others: np.ndarray, ego: np.ndarray, gate: float) -> np.ndarray:
+    """Indices of the vehicles within ``gate`` [m] of the ego along the road."""
+    return np.flatnonzero(np.abs(np.asarray(others)[:, 0] - ego[0]) <= gate)
 
 
 def _in_travel_lane(y: np.ndarray, lane_width: float, centres: np.ndarray) -> np.ndarray:
@@ -301,10 +315,10 @@ class RiskAssessor:
             models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
                                       self.damping)
             self._candidates[float(centre)] = models
-        prediction = predict_bank(bank, s.horizon, s.step)
+        prediction = predict_bank(bank, s.horizon, s.step, gated(bank.x, ego, s.gate))
         # the ego knows its state; its candidates get the lane-keeping model's noise
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
                                         bank.Q[0] * (s.step / bank.dt), s.step,
                                         len(prediction.times))
         return assess(prediction, bank.x, nis, ego, ego_action, candidates, self.lane_width,
-                      self.lane_centres, s)
+                      self.lane_centres, s, weights=bank.weights)

@@ -90,14 +90,15 @@ class Prediction:
                 self.covs[..., POSITION, :][..., POSITION])
 
 
-def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = None
-                 ) -> Prediction:
+def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = None,
+                 tracks: np.ndarray | None = None) -> Prediction:
     """Propagate every model of every track of a bank over the horizon.
 
     Args:
         bank: The bank (its current posterior is the starting point).
         horizon: Prediction horizon [s].
         step: Prediction step [s]; default the bank's sampling time.
+        tracks: Indices of the tracks to predict; default all.
 
     Returns:
         The prediction.
@@ -112,5 +113,7 @@ def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = 
         raise ValueError(f"step must not exceed the horizon ({horizon!r} s); got {step!r}")
     steps = round(horizon / step)
     Q = bank.Q * (step / bank.dt)  # noise per prediction step
-    means, covs = propagate(bank.model_x, bank.model_P, bank.model_params, Q, step, steps)
-    return Prediction(step * np.arange(1, steps + 1), bank.weights, means, covs)
+    rows = slice(None) if tracks is None else np.asarray(tracks, dtype=np.int64)
+    means, covs = propagate(bank.model_x[rows], bank.model_P[rows], bank.model_params[rows], Q,
+                            step, steps)
+    return Prediction(step * np.arange(1, steps + 1), bank.weights[rows], means, covs)

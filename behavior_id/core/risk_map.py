@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from behavior_id.core.argument_checks import positive_scalar
-from behavior_id.core.collision_probability import rectangle_probability
+from behavior_id.core.collision_probability import mixture_kernel
 from behavior_id.core.lane_target import LaneTarget
 from behavior_id.core.prediction import Prediction, propagate
 
@@ -94,16 +94,20 @@ def collision_probability(ego_means: np.ndarray, ego_covs: np.ndarray, others: P
     Args:
         ego_means, ego_covs: Candidate predictions ``(C, H, 4)``, ``(C, H, 4, 4)``.
         others: Predictions of ``n`` vehicles with ``M`` models at the same ``H`` times.
-        half_size: Half-sums ``(a, b)`` [m] of the lengths and widths, ``(2,)`` or ``(n, 2)``.
+        half_size: Half-sums ``(a, b)`` [m] of the lengths and widths, ``(2,)``.
     """
     pos, pos_cov = others.positions()  # (n, M, H, 2), (n, M, H, 2, 2)
-    e_pos = ego_means[..., [0, 2]]
-    e_cov = ego_covs[..., [0, 2], :][..., [0, 2]]
-    half = np.asarray(half_size, np.float64).reshape(-1, 1, 1, 2)[None]  # (1, n|1, 1, 1, 2)
-    d = pos[None] - e_pos[:, None, None]  # (C, n, M, H, 2)
-    S = pos_cov[None] + e_cov[:, None, None]
-    p = rectangle_probability(d, S, half)
-    return np.einsum("cnmh,nm->cnh", p, others.weights)
+    e_pos = np.ascontiguousarray(ego_means[..., [0, 2]])
+    e_cov = np.ascontiguousarray(ego_covs[..., [0, 2], :][..., [0, 2]])
+    a, b = (float(v) for v in np.asarray(half_size, np.float64).reshape(2))
+    for name, value in (("ego_means", e_pos), ("ego_covs", e_cov), ("others", pos),
+                        ("others' covariances", pos_cov)):
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name} must be finite")
+    out = np.empty((e_pos.shape[0], pos.shape[0], pos.shape[2]))
+    mixture_kernel(e_pos, e_cov, np.ascontiguousarray(pos), np.ascontiguousarray(pos_cov),
+                   np.ascontiguousarray(others.weights), a, b, out)
+    return out
 
 
 def time_to_conflict(p: np.ndarray, times: np.ndarray, p_min: float) -> np.ndarray:
