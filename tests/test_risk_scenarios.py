@@ -47,3 +47,10 @@ def test_bad_actor_and_expectation_values_are_rejected():
         traffic.Actor(kind="cut_in", lane=0)
     with pytest.raises(ValueError, match="action must be one of"):
         traffic.ExpectedRisk("near_term", "expected", action="JUMP")
+
+
+def test_an_action_expectation_needs_the_risk_map(tmp_path):
+    path = SCENARIOS / "parked_shoulder.toml"
+    scenario = traffic.load(path, load_toml(path))
+    with pytest.raises(ValueError, match="needs tracks_seeds >= 1; got tracks_seeds = 0"):
+        dataclasses.replace(scenario, tracks_seeds=0)

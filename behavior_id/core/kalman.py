@@ -181,6 +181,22 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
         log_lik[i] = -0.5 * (m + math.log(det) + 2.0 * LOG_2PI)  # log N(e; 0, E)
 
 
+def flat_predict_inputs(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray
+                        ) -> tuple[tuple[int, ...], dict[str, np.ndarray]]:
+    """Broadcast the predict inputs over their leading axes and flatten them for the kernel.
+
+    Returns:
+        The batch shape and the flat arrays ``x``, ``P``, ``params``, ``Q``.
+
+    Raises:
+        ValueError: If a shape is wrong or the batch shapes do not broadcast.
+    """
+    return broadcast_flat({"x": (np.asarray(x, float), (4,)),
+                           "P": (np.asarray(P, float), (4, 4)),
+                           "params": (np.asarray(params, float), (N_PARAMS,)),
+                           "Q": (np.asarray(Q, float), (4, 4))})
+
+
 def predict(
     x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -201,10 +217,7 @@ def predict(
     Raises:
         ValueError: If dt is not a finite number > 0, or a shape is wrong.
     """
-    batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
-                               "P": (np.asarray(P, float), (4, 4)),
-                               "params": (np.asarray(params, float), (N_PARAMS,)),
-                               "Q": (np.asarray(Q, float), (4, 4))})
+    batch, f = flat_predict_inputs(x, P, params, Q)
     x_out, P_out = np.empty_like(f["x"]), np.empty_like(f["P"])
     predict_kernel(f["x"], f["P"], f["params"], f["Q"], check.positive_scalar("dt", dt), x_out,
                    P_out)

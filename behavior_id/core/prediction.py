@@ -20,10 +20,8 @@ import numpy as np
 
 from behavior_id.core import kalman
 from behavior_id.core.argument_checks import positive_scalar
-from behavior_id.core.batching import broadcast_flat
 from behavior_id.core.mixture import combine
 from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.motion_model import N_PARAMS
 
 #: Default horizon [s].
 HORIZON = 5.0
@@ -47,10 +45,7 @@ def propagate(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, d
     """
     if not isinstance(steps, int | np.integer) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
-    batch, f = broadcast_flat({"x": (np.asarray(x, float), (4,)),
-                               "P": (np.asarray(P, float), (4, 4)),
-                               "params": (np.asarray(params, float), (N_PARAMS,)),
-                               "Q": (np.asarray(Q, float), (4, 4))})
+    batch, f = kalman.flat_predict_inputs(x, P, params, Q)
     dt = positive_scalar("dt", dt)
     n = f["x"].shape[0]
     means, covs = np.empty((int(steps), n, 4)), np.empty((int(steps), n, 4, 4))

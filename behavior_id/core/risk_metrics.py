@@ -101,13 +101,10 @@ def time_to_react(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
     ttc = time_to_collision(ego, other, ego_size, other_size)
     course = np.isfinite(ttc)
     safe_closing = np.where(closing > 0, closing, 1.0)
-    # braking behind a leader: (g - c^2 / 2b) / c
-    t_brake = np.where((dx > 0) & (closing > 0),
-                       (gap - closing ** 2 / (2 * b)) / safe_closing, -np.inf)
-    # steering the lateral overlap d away: TTC - sqrt(2 d / a_y)
-    t_steer = np.where(np.asarray(free_lane, bool),
-                       ttc - np.sqrt(2 * np.maximum(overlap, 0.0) / a_y), -np.inf)
-    return np.where(course, np.maximum(t_brake, t_steer), np.inf)
+    return _later_way(
+        (gap - closing ** 2 / (2 * b)) / safe_closing,  # braking: (g - c^2 / 2b) / c
+        ttc - np.sqrt(2 * np.maximum(overlap, 0.0) / a_y),  # steering: TTC - sqrt(2 d / a_y)
+        dx, closing, free_lane, course)
 
 
 def time_to_react_at(t_conflict: np.ndarray, ego: np.ndarray, other: np.ndarray,
@@ -122,7 +119,16 @@ def time_to_react_at(t_conflict: np.ndarray, ego: np.ndarray, other: np.ndarray,
     dx, _, _, closing, _ = _pair(ego, other, ego_size, other_size)
     t_c = np.asarray(t_conflict, dtype=np.float64)
     clearance = 0.5 * (np.asarray(ego_size)[..., 1] + np.asarray(other_size)[..., 1])
-    t_brake = np.where((dx > 0) & (closing > 0), t_c - closing / (2 * b), -np.inf)
-    t_steer = np.where(np.asarray(free_lane, bool), t_c - np.sqrt(2 * clearance / a_y),
-                       -np.inf)
-    return np.where(np.isfinite(t_c), np.maximum(t_brake, t_steer), np.inf)
+    return _later_way(t_c - closing / (2 * b), t_c - np.sqrt(2 * clearance / a_y), dx,
+                      closing, free_lane, np.isfinite(t_c))
+
+
+def _later_way(t_brake: np.ndarray, t_steer: np.ndarray, dx: np.ndarray, closing: np.ndarray,
+               free_lane: np.ndarray | bool, course: np.ndarray) -> np.ndarray:
+    """The later of braking and steering, each where it is open; ``inf`` off course.
+
+    Braking helps only behind a leader that the ego closes on; steering needs a free lane.
+    """
+    t_brake = np.where((dx > 0) & (closing > 0), t_brake, -np.inf)
+    t_steer = np.where(np.asarray(free_lane, bool), t_steer, -np.inf)
+    return np.where(course, np.maximum(t_brake, t_steer), np.inf)

@@ -28,6 +28,7 @@ from behavior_id.core.lane_change_events import lane_change_events
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.risk_map import ACTIONS
 from behavior_id.core.tracked_bank import TrackedBank
 from behavior_id.core.traffic_metrics import (
     LABELS,
@@ -126,8 +127,6 @@ class ExpectedRisk:
                    "expectation": ("expected", "unexpected"),
                    "at_fault": ("", "other", "ego"),
                    "avoidability": ("", "avoidable", "inevitable")}
-        from behavior_id.core.risk_map import ACTIONS
-
         allowed["action"] = ("", *ACTIONS)
         for name, values in allowed.items():
             if getattr(self, name) not in values:
@@ -224,6 +223,9 @@ class Scenario:
                 raise ValueError(f"{name} must be >= 1; got {getattr(self, name)!r}")
         if self.tracks_seeds < 0:
             raise ValueError(f"tracks_seeds must be >= 0; got {self.tracks_seeds!r}")
+        if self.tracks_seeds == 0 and any(e.action for e in self.expect):
+            raise ValueError("an expect entry with an action reads risk_map.csv, which needs "
+                             "tracks_seeds >= 1; got tracks_seeds = 0")
         if not 0 < self.threshold < 1:
             raise ValueError(f"threshold must be in (0, 1); got {self.threshold!r}")
         for key in ("simulation_frequency", "policy_frequency", "other_vehicles_type"):
