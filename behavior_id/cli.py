@@ -14,7 +14,7 @@ from behavior_id.config_loading import ConfigError, load_toml
 
 DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "scenarios/cut_in_avoidable.toml",
                     "scenarios/cut_in_inevitable.toml", "scenarios/broken_down.toml",
-                    "scenarios/parked_shoulder.toml")
+                    "scenarios/parked_shoulder.toml", "scenarios/oncoming.toml")
 
 
 def _studies() -> dict:

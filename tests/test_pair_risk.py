@@ -122,8 +122,12 @@ def test_a_gated_prediction_gives_the_same_risk_as_a_full_one():
     bank.set_starts(np.repeat(WIDTH * np.round(others[:, 2:3] / WIDTH), 3, axis=1))
     bank.set_log_weights(np.log(weights))
     ego = np.array([0.0, 25.0, -4.0, 0.0])
-    near = gated(others, ego, SETTINGS.gate)
+    near = gated(others, ego, SETTINGS.gate, SETTINGS.horizon)
     assert near.tolist() == [1, 2]
+    # oncoming at 20 m/s, 240 m ahead: within 150 + 5 * 20 m; behind the ego it is not
+    oncoming = np.array([[240.0, -20.0, 0.0, 0.0], [-240.0, -20.0, 0.0, 0.0],
+                         [240.0, 20.0, 0.0, 0.0]])
+    assert gated(oncoming, ego, SETTINGS.gate, SETTINGS.horizon).tolist() == [0]
     models = candidate_models(EgoLimits(), WIDTH, -4.0, K_Y, K_V)
     full = predict_bank(bank, SETTINGS.horizon, SETTINGS.step)
     cand = predict_candidates(ego, 1e-4 * np.eye(4), models, Q, SETTINGS.step, len(full.times))

@@ -12,7 +12,7 @@ from behavior_id.config_loading import load_toml
 from behavior_id.studies import traffic
 
 SCENARIOS = Path(__file__).parent.parent / "scenarios"
-RISK = ["cut_in_avoidable", "cut_in_inevitable", "broken_down", "parked_shoulder"]
+RISK = ["cut_in_avoidable", "cut_in_inevitable", "broken_down", "parked_shoulder", "oncoming"]
 
 
 def run_small(name: str, tmp_path: Path) -> traffic.Scenario:

@@ -58,8 +58,11 @@ def test_rules():
     # follower 20 m behind closing at 15 m/s needs 225 / 40 = 5.6 m/s^2 > 3
     assert forces_hard_braking(np.array([20.0, 60.0, 20.0]), np.array([15.0, 15.0, -2.0]),
                                3.0).tolist() == [True, False, False]
-    assert crossed_divider(np.array([1.2, 0.8]), np.array([2.0, 2.0]), 2.0).tolist() == [
-        True, False]
+    # with the road (vx > 0) the divider is crossed from below, oncoming (vx < 0) from above
+    y = np.array([1.2, 0.8, 2.8, 3.2])
+    vx = np.array([20.0, 20.0, -20.0, -20.0])
+    assert crossed_divider(y, vx, np.array([2.0] * 4), 2.0).tolist() == [
+        True, False, True, False]
 
 
 def test_expectation_fault_and_avoidability():

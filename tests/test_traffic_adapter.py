@@ -51,6 +51,36 @@ def test_right_lane_change_moves_towards_minus_y(highway_rows):
         assert (lanes[0] - lanes[1]) == -event.direction  # highway-env indices grow rightwards
 
 
+def test_two_way_road_shares_one_frame_and_oncoming_traffic_drives_at_negative_vx():
+    """two-way-v0: lane 0 (world y = 0) carries oncoming traffic, the ego drives at y = 4."""
+    from behavior_id.adapters.road_frame import RoadFrame, direction, lane_truth, velocity
+
+    env = gym.make("two-way-v0", config=FAST)
+    env.reset(seed=0)
+    road = env.unwrapped.road
+    frame = RoadFrame(road.network)
+    seen = set()
+    for i, vehicle in enumerate(road.vehicles):
+        x, y = frame.coordinates(i, vehicle)
+        np.testing.assert_allclose([x, y], [vehicle.position[0], -vehicle.position[1]],
+                                   atol=1e-9)
+        vx, _ = velocity(road.network, vehicle)
+        sign = direction(road.network, vehicle)
+        assert sign == (-1 if vehicle.lane_index[:2] == ("b", "a") else 1)
+        np.testing.assert_allclose(vx, sign * vehicle.speed, rtol=1e-12)
+        seen.add(sign)
+    assert seen == {-1, 1}
+    # an oncoming vehicle steering towards the ego's side (world +y) moves right: side -1
+    oncoming = next(v for v in road.vehicles if v.lane_index[:2] == ("b", "a"))
+    from highway_env.road.lane import StraightLane
+
+    road.network.add_lane("b", "a", StraightLane([800.0, 4.0], [0.0, 4.0]))
+    oncoming.target_lane_index = ("b", "a", 1)
+    _, _, side, offset = lane_truth(road.network, oncoming)
+    assert side == -1
+    np.testing.assert_allclose(offset, -oncoming.position[1] + 4.0, atol=1e-9)
+
+
 def test_slow_lane_change_class_lasts_longer():
     rows = {}
     for name, taus in {"fast": (0.6, 0.2), "slow": (3.0, 1.0)}.items():

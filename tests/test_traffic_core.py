@@ -523,6 +523,15 @@ def test_new_ids_are_born_at_their_first_measurement_and_gone_ids_are_dropped():
     assert tb.bank.n_tracks == 0
 
 
+def test_oncoming_tracks_are_born_driving_the_other_way():
+    tb = tracked()
+    tb.update(np.array([1, 2]), np.array([[10.0, 0.0], [90.0, 4.0]]), np.array([1, -1]))
+    np.testing.assert_array_equal(tb.bank.model_x[:, 0, 1], [SPEED, -SPEED])
+    with pytest.raises(ValueError, match=r"direction must hold \+1 or -1 per vehicle \(2\); "
+                                         r"got \[1, 0\]"):
+        tb.update(np.array([1, 2]), np.array([[12.0, 0.0], [88.0, 4.0]]), np.array([1, 0]))
+
+
 def test_an_id_seen_without_a_measurement_is_born_at_its_first_finite_one():
     tb = tracked()
     tb.update(np.array([3]), np.array([[np.nan, np.nan]]))

@@ -110,7 +110,7 @@ class ManeuverObserver(gym.Wrapper):
         env = self.env.unwrapped
         snapshot = observe(env, self._frame, self._ids, self.sensor_range)
         z = self._noise.measure(snapshot.ids, snapshot.xy, self.dt)
-        self.tracks.update(snapshot.ids, z)
+        self.tracks.update(snapshot.ids, z, snapshot.direction)
         bank = self.tracks.bank
         out: dict[str, Any] = {"tracks": pd.DataFrame(
             np.column_stack([self.tracks.ids, bank.x, bank.weights]),

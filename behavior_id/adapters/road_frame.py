@@ -8,6 +8,12 @@ where that conversion is made.
 When a vehicle moves onto another segment, both frames are evaluated at its position and the
 difference is added to its later coordinates, so each vehicle's track stays continuous (a merge
 lane, for example, keeps lane centres at integer multiples of the lane width in its frame).
+
+On a two-way road (highway-env's ``two-way-v0``) the lanes driven the other way form the
+reverse edge between the same two nodes. Of two such edges, the one whose start node comes
+first in the network is the road's direction (:func:`road_edge`): vehicles on the other edge
+are expressed in its frame, so oncoming traffic has ``vx < 0`` and every vehicle shares one
+frame.
 """
 
 from __future__ import annotations
@@ -17,6 +23,21 @@ from typing import Any
 import numpy as np
 
 Edge = tuple[str, str]
+
+
+def road_edge(network: Any, edge: Edge) -> tuple[Edge, int]:
+    """The edge whose frame ``edge``'s vehicles use, and their direction along it (+1 or -1).
+
+    ``edge`` itself (+1), unless the reverse edge exists and its start node comes first in the
+    network (-1: ``edge`` carries oncoming traffic).
+    """
+    start, end = edge
+    graph = network.graph
+    if start in graph.get(end, {}):
+        nodes = list(graph)
+        if nodes.index(end) < nodes.index(start):
+            return (end, start), -1
+    return edge, 1
 
 
 class RoadFrame:
@@ -37,7 +58,7 @@ class RoadFrame:
 
     def coordinates(self, vehicle_id: int, vehicle: Any) -> tuple[float, float]:
         """Road-frame position of a vehicle, continuous across segments for that id."""
-        edge = vehicle.lane_index[:2]
+        edge = road_edge(self.network, vehicle.lane_index[:2])[0]
         s, y = self.local(edge, vehicle.position)
         previous = self._frames.get(vehicle_id)
         if previous is None:
@@ -54,10 +75,11 @@ class RoadFrame:
 def velocity(network: Any, vehicle: Any) -> tuple[float, float]:
     """Road-frame velocity ``(vx, vy)`` [m/s] of a vehicle.
 
-    Along its segment's lane 0, and to the left: highway-env's lateral axis points right, so
-    ``vy = -v sin(psi - h)`` for heading ``psi`` and lane heading ``h``.
+    Along its segment's lane 0 (of the road's direction, :func:`road_edge`), and to the left:
+    highway-env's lateral axis points right, so ``vy = -v sin(psi - h)`` for heading ``psi``
+    and lane heading ``h``.
     """
-    edge = vehicle.lane_index[:2]
+    edge = road_edge(network, vehicle.lane_index[:2])[0]
     lane = network.get_lane((edge[0], edge[1], 0))
     s, _ = lane.local_coordinates(vehicle.position)
     delta = float(vehicle.heading) - float(lane.heading_at(s))
@@ -68,9 +90,10 @@ def velocity(network: Any, vehicle: Any) -> tuple[float, float]:
 def lane_truth(network: Any, vehicle: Any) -> tuple[int, int, int, float]:
     """A vehicle's lane truth: ``(lane, target, side, target_offset)``.
 
-    ``side`` is +1 when the target lane lies to the left (ISO +y), -1 to the right, 0 when the
-    target is the current lane or on another segment; ``target_offset`` is the vehicle's lateral
-    offset from the target lane's centre [m], positive to the left.
+    ``side`` is +1 when the target lane lies to the left (ISO +y of the road frame), -1 to the
+    right, 0 when the target is the current lane or on another segment; ``target_offset`` is the
+    vehicle's lateral offset from the target lane's centre [m], positive to the left. ``lane``
+    and ``target`` are highway-env's lane numbers on the vehicle's own edge.
     """
     lane_index, target_index = vehicle.lane_index, vehicle.target_lane_index
     target_lane = network.get_lane(target_index)
@@ -82,4 +105,14 @@ def lane_truth(network: Any, vehicle: Any) -> tuple[int, int, int, float]:
         # the vehicle sits right of a target on its left, so its lateral (pointing right)
         # from the target's centre exceeds the one from its own lane's centre
         side = 1 if lateral_target - lateral_current > 0 else -1
-    return int(lane_index[2]), int(target_index[2]), side, -lateral_target
+    # an oncoming vehicle's lanes point the other way: its left is the road frame's right
+    sign = road_edge(network, lane_index[:2])[1]
+    return int(lane_index[2]), int(target_index[2]), sign * side, -sign * lateral_target
+
+
+def direction(network: Any, vehicle: Any) -> int:
+    """The direction of a vehicle's lane: +1 with the road, -1 for oncoming traffic.
+
+    This is what the ego's map says: the prior for the sign of the vehicle's ``vx``.
+    """
+    return road_edge(network, vehicle.lane_index[:2])[1]

@@ -16,10 +16,10 @@ import highway_env  # noqa: F401 - registers the highway-env environments
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
-from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
+from behavior_id.adapters.road_frame import RoadFrame, direction, lane_truth, velocity
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 
-TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed")
+TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed", "crashed")
 
 
 class VehicleIds:
@@ -46,12 +46,15 @@ class Snapshot:
         xy: True road-frame positions ``(k, 2)`` [m], y to the left.
         truth: Lane truth per vehicle, arrays ``(k,)`` keyed by :data:`TRUTH_FIELDS`.
         world_xy: highway-env world positions ``(k, 2)`` [m] (its y points right).
+        direction: +1 where a vehicle's lane runs in the road's direction, -1 for oncoming
+            lanes ``(k,)``: what the ego's map says, the prior sign of a new track's ``vx``.
     """
 
     ids: np.ndarray
     xy: np.ndarray
     truth: dict[str, np.ndarray]
     world_xy: np.ndarray
+    direction: np.ndarray
 
 
 def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) -> Snapshot:
@@ -74,25 +77,27 @@ def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) ->
         vid = ids.of(vehicle)
         rows.append((vid, *frame.coordinates(vid, vehicle),
                      *lane_truth(env.road.network, vehicle), float(vehicle.speed),
-                     *vehicle.position))
+                     float(vehicle.crashed), *vehicle.position,
+                     direction(env.road.network, vehicle)))
     rows.sort(key=lambda row: row[0])
-    table = np.array(rows, dtype=np.float64).reshape(len(rows), 10)
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), 12)
     truth = {name: table[:, 3 + i] for i, name in enumerate(TRUTH_FIELDS)}
     for name in ("lane", "target", "side"):
         truth[name] = truth[name].astype(np.int64)
+    truth["crashed"] = truth["crashed"].astype(bool)
     return Snapshot(ids=table[:, 0].astype(np.int64), xy=table[:, 1:3], truth=truth,
-                    world_xy=table[:, 8:10])
+                    world_xy=table[:, 9:11], direction=table[:, 11].astype(np.int64))
 
 
 def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:
     """The ego's own state, in the road frame and without noise (the ego knows itself).
 
-    ``(id, x, y, vx, vy, lane, target, side, target_offset, speed)``.
+    ``(id, x, y, vx, vy, lane, target, side, target_offset, speed, crashed)``.
     """
     ego = env.vehicle
     vid = ids.of(ego)
     return (vid, *frame.coordinates(vid, ego), *velocity(env.road.network, ego),
-            *lane_truth(env.road.network, ego), float(ego.speed))
+            *lane_truth(env.road.network, ego), float(ego.speed), float(ego.crashed))
 
 
 def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None
@@ -132,13 +137,14 @@ def _ego_drives_itself(env: Any) -> None:
 
 
 def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
-                   actors: Sequence[Any] = ()
+                   actors: Sequence[Any] = (), ego_drives: bool = True
                    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Run one episode and record what the ego's sensor sees, and the ego itself.
 
-    The ego is only the sensor's carrier here: it drives itself with highway-env's IDM/MOBIL
-    model like the other vehicles (an ego that only keeps its lane is hit by merging and
-    cutting-in traffic within seconds, which ends the episode).
+    The ego is only the sensor's carrier here. By default it drives itself with highway-env's
+    IDM/MOBIL model like the other vehicles (an ego that only keeps its lane is hit by merging
+    and cutting-in traffic within seconds, which ends the episode); with ``ego_drives=False``
+    it takes highway-env's IDLE meta-action at every step (it keeps its lane and speed).
 
     Args:
         env: A highway-env environment (from :func:`make_env`).
@@ -146,16 +152,18 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
         steps: Steps to record after the reset (fewer if the episode ends).
         sensor_range: Sensor range [m].
         actors: Scripted actors (:mod:`.scripted_actors`) placed after the reset.
+        ego_drives: Whether the ego drives itself (IDM/MOBIL) or idles.
 
     Returns:
-        Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y`` and the
-        :data:`TRUTH_FIELDS`, one row per step and vehicle in range; and the ego's own arrays,
-        one row per step: ``step``, ``vehicle``, ``x``, ``y``, ``vx``, ``vy`` and the truth
-        fields.
+        Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y``,
+        ``direction`` and the :data:`TRUTH_FIELDS`, one row per step and vehicle in range; and
+        the ego's own arrays, one row per step: ``step``, ``vehicle``, ``x``, ``y``, ``vx``,
+        ``vy`` and the truth fields.
     """
     env.reset(seed=seed)
     unwrapped = env.unwrapped
-    _ego_drives_itself(unwrapped)
+    if ego_drives:
+        _ego_drives_itself(unwrapped)
     scripted = place_actors(unwrapped, actors)
     dt = 1.0 / float(unwrapped.config["policy_frequency"])
     frame, ids = RoadFrame(unwrapped.road.network), VehicleIds()
@@ -165,7 +173,8 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
     egos = [ego_row(unwrapped, frame, ids)]
     for k in range(steps):
         trigger_actors(unwrapped, actors, scripted, k * dt)
-        _, _, terminated, truncated, _ = env.step(None)  # the ego acts on its own
+        # the IDM ego acts on its own; the meta-action ego keeps its targets on None (IDLE)
+        _, _, terminated, truncated, _ = env.step(None)
         snapshots.append(observe(unwrapped, frame, ids, sensor_range))
         egos.append(ego_row(unwrapped, frame, ids))
         if terminated or truncated:
@@ -175,11 +184,13 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
            "x": np.concatenate([s.xy[:, 0] for s in snapshots]),
            "y": np.concatenate([s.xy[:, 1] for s in snapshots]),
            "world_x": np.concatenate([s.world_xy[:, 0] for s in snapshots]),
-           "world_y": np.concatenate([s.world_xy[:, 1] for s in snapshots])}
+           "world_y": np.concatenate([s.world_xy[:, 1] for s in snapshots]),
+           "direction": np.concatenate([s.direction for s in snapshots])}
     for name in TRUTH_FIELDS:
         out[name] = np.concatenate([s.truth[name] for s in snapshots])
     ego = np.array(egos, dtype=np.float64)
     own = {"step": np.arange(len(egos)), "vehicle": ego[:, 0].astype(np.int64),
            "x": ego[:, 1], "y": ego[:, 2], "vx": ego[:, 3], "vy": ego[:, 4],
            **{name: ego[:, 5 + i] for i, name in enumerate(TRUTH_FIELDS)}}
+    own["crashed"] = own["crashed"].astype(bool)
     return out, own

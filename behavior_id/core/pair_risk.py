@@ -5,7 +5,8 @@ This puts :mod:`.prediction`, :mod:`.risk_map`, :mod:`.risk_metrics` and
 
 * Other vehicles farther than ``gate`` [m] along the road from the ego are skipped (their
   probability of collision is 0 and their time to conflict ``inf``); at highway speeds they
-  cannot reach the ego within the horizon.
+  cannot reach the ego within the horizon. Oncoming vehicles close at the sum of the speeds, so
+  their gate grows by the distance they drive in the horizon (:func:`gated`).
 * The pair's risk is that of the ego's current maneuver (the candidate ``ego_action``):
   probability of collision over the horizon, time to conflict and its horizon label, and the
   constant-velocity TTC and time to react from the current estimates.
@@ -158,7 +159,7 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
     means, covs = candidates
     c = means.shape[0]
     p = np.zeros((c, n, len(prediction.times)))
-    near = gated(others, ego, settings.gate)
+    near = gated(others, ego, settings.gate, settings.horizon)
     full_weights = prediction.weights if weights is None else np.asarray(weights, np.float64)
     if len(full_weights) != n:
         raise ValueError(f"weights must have one row per vehicle ({n}); got "
@@ -187,7 +188,8 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
     rules |= _forces_follower(others, ego, target, lane_width, settings.safe_braking,
                               limits.length)
     if settings.divider_y is not None:
-        rules |= crossed_divider(others[:, 2], limits.width, settings.divider_y)
+        rules |= crossed_divider(others[:, 2], others[:, 1], limits.width,
+                                 settings.divider_y)
     expectation = expectation_label(unexplained(nis) if n else np.zeros(0, bool), rules)
     ego_centre = lane_width * np.round(ego[2] / lane_width)
     cuts_in = np.isfinite(target) & (np.abs(target - ego_centre) < 0.5 * lane_width)
@@ -205,9 +207,16 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
         map_expectation=(expectation[worst] if n else np.full(c, "expected")))
 
 
-def gated(others: np.ndarray, ego: np.ndarray, gate: float) -> np.ndarray:
-    """Indices of the vehicles within ``gate`` [m] of the ego along the road."""
-    return np.flatnonzero(np.abs(np.asarray(others)[:, 0] - ego[0]) <= gate)
+def gated(others: np.ndarray, ego: np.ndarray, gate: float, horizon: float) -> np.ndarray:
+    """Indices of the vehicles within reach of the ego along the road.
+
+    Within ``gate`` [m]; oncoming vehicles (``vx < 0``) ahead of the ego also within what they
+    drive towards it over the ``horizon`` [s]: ``gate + horizon * |vx|``.
+    """
+    others = np.asarray(others)
+    dx = others[:, 0] - ego[0]
+    reach = gate + horizon * np.where((others[:, 1] < 0) & (dx > 0), -others[:, 1], 0.0)
+    return np.flatnonzero(np.abs(dx) <= reach)
 
 
 def _in_travel_lane(y: np.ndarray, lane_width: float, centres: np.ndarray) -> np.ndarray:
@@ -315,7 +324,7 @@ class RiskAssessor:
             models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
                                       self.damping)
             self._candidates[float(centre)] = models
-        prediction = predict_bank(bank, s.horizon, s.step, gated(bank.x, ego, s.gate))
+        prediction = predict_bank(bank, s.horizon, s.step, gated(bank.x, ego, s.gate, s.horizon))
         # the ego knows its state; its candidates get the lane-keeping model's noise
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
                                         bank.Q[0] * (s.step / bank.dt), s.step,

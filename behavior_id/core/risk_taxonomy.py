@@ -10,7 +10,7 @@
   with ``2 W`` degrees of freedom (2-D position measurements), so the bound is
   ``chi2.ppf(0.99, 2 W) / W``. The rules: stopping in a travel lane; a lane change into a gap
   that forces the follower there to brake harder than a safe bound; crossing the divider onto
-  the oncoming side.
+  the oncoming side (for oncoming traffic, onto the ego's side).
 * **Fault.** ``other`` when the other vehicle behaves unexpectedly, cuts into the ego's lane or
   closes in from behind; ``ego`` otherwise (the ego's own maneuver or closing on a leader that
   behaves as expected).
@@ -111,9 +111,17 @@ def forces_hard_braking(follower_gap: np.ndarray, follower_closing: np.ndarray,
     return (c > 0) & (need > positive_scalar("safe_braking", safe_braking))
 
 
-def crossed_divider(y: np.ndarray, width: np.ndarray, divider_y: float) -> np.ndarray:
-    """Rule: any part of a vehicle beyond the divider at ``divider_y`` [m] (oncoming side +y)."""
-    return np.asarray(y) + 0.5 * np.asarray(width) > divider_y
+def crossed_divider(y: np.ndarray, vx: np.ndarray, width: np.ndarray, divider_y: float
+                    ) -> np.ndarray:
+    """Rule: any part of a vehicle on the far side of the divider at ``divider_y`` [m].
+
+    The road's direction (``vx >= 0``) keeps to ``y < divider_y`` and the oncoming traffic
+    (``vx < 0``) to ``y > divider_y`` (right-hand traffic: the oncoming side is +y). A vehicle
+    crossed when ``y + width/2 > divider_y`` for ``vx >= 0``, ``y - width/2 < divider_y`` for
+    ``vx < 0``.
+    """
+    y, half = np.asarray(y), 0.5 * np.asarray(width)
+    return np.where(np.asarray(vx) >= 0, y + half > divider_y, y - half < divider_y)
 
 
 def expectation_label(no_model_explains: np.ndarray, rule_broken: np.ndarray) -> np.ndarray:

@@ -44,21 +44,28 @@ class TrackedBank:
         self.anchoring = anchoring
         self.ids = np.empty(0, dtype=np.int64)
 
-    def update(self, ids: np.ndarray, z: np.ndarray) -> None:
+    def update(self, ids: np.ndarray, z: np.ndarray, direction: np.ndarray | None = None
+               ) -> None:
         """Advance every track by one step.
 
         Args:
             ids: Stable ids ``(k,)`` of the vehicles in view, unique.
             z: Their measured positions ``(k, 2)``; NaN rows are missing measurements.
+            direction: +1 or -1 per vehicle ``(k,)``: a new track's prior ``vx`` is
+                ``direction * initial_speed`` (-1 for oncoming traffic). Default: all +1.
 
         Raises:
-            ValueError: If ids repeat or shapes disagree.
+            ValueError: If ids repeat, shapes disagree or a direction is not +1 or -1.
         """
         ids = np.asarray(ids, dtype=np.int64)
         z = np.asarray(z, dtype=np.float64)
         if z.shape != (len(ids), 2) or len(np.unique(ids)) != len(ids):
             raise ValueError(f"ids must be unique and z of shape ({len(ids)}, 2); "
                              f"got ids {ids.tolist()} and z {z.shape}")
+        sign = np.ones(len(ids)) if direction is None else np.asarray(direction, np.float64)
+        if sign.shape != (len(ids),) or not np.all(np.abs(sign) == 1):
+            raise ValueError(f"direction must hold +1 or -1 per vehicle ({len(ids)}); "
+                             f"got {np.asarray(direction).tolist()}")
         keep = np.isin(self.ids, ids)
         if not keep.all():
             self.bank.keep_tracks(keep)
@@ -70,7 +77,7 @@ class TrackedBank:
             self.bank.step(z[[row[vid] for vid in self.ids.tolist()]])
         if new.any():
             x0 = np.zeros((int(new.sum()), 4))
-            x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], self.initial_speed, z[new, 1]
+            x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], sign[new] * self.initial_speed, z[new, 1]
             self.bank.add_tracks(x0, self.P0)
             starts = self.bank.starts.copy()
             # a new track's maneuvers are anchored at its birth

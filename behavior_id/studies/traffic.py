@@ -69,7 +69,8 @@ class LaneChangeSetting:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
 
 
-ACTOR_KINDS = ("cut_in", "stopped", "parked")
+EGO_DRIVERS = ("idm", "idle")
+ACTOR_KINDS = ("cut_in", "stopped", "parked", "oncoming")
 
 
 @dataclass(frozen=True)
@@ -77,12 +78,13 @@ class Actor:
     """A scripted vehicle (:mod:`behavior_id.adapters.scripted_actors`).
 
     Attributes:
-        kind: ``cut_in``, ``stopped`` (broken down in a travel lane) or ``parked`` (on the
-            shoulder).
+        kind: ``cut_in``, ``stopped`` (broken down in a travel lane), ``parked`` (on the
+            shoulder) or ``oncoming`` (driving the other way on a two-way road).
         lane: Lanes to the ego's left (+) or right (-) where it is placed (not for parked).
         ahead: Distance ahead of the ego [m].
-        speed: Initial and target speed [m/s] (a cut-in's).
-        at: Time at which a cut-in steers into the ego's lane [s].
+        speed: Initial and target speed [m/s] (a cut-in's or an oncoming vehicle's).
+        at: Time at which a cut-in steers into the ego's lane, or an oncoming vehicle crosses
+            the divider into it [s].
     """
 
     kind: str
@@ -94,8 +96,8 @@ class Actor:
     def __post_init__(self) -> None:
         if self.kind not in ACTOR_KINDS:
             raise ValueError(f"kind must be one of {ACTOR_KINDS}; got {self.kind!r}")
-        if self.kind == "cut_in" and self.lane == 0:
-            raise ValueError("a cut_in actor needs lane != 0 (it starts beside the ego)")
+        if self.kind in ("cut_in", "oncoming") and self.lane == 0:
+            raise ValueError(f"a {self.kind} actor needs lane != 0 (it starts beside the ego)")
         if not self.speed >= 0 or not self.at >= 0:
             raise ValueError(f"speed and at must be >= 0; got {self.speed!r}, {self.at!r}")
 
@@ -184,6 +186,8 @@ class Scenario:
         duration: Episode length [s].
         frequency: Simulation and observation frequency [Hz]; the sampling time is its inverse.
         sensor_range: Range of the ego's sensor [m].
+        ego: How the ego drives while it records: ``idm`` (highway-env's IDM/MOBIL, like the
+            traffic) or ``idle`` (highway-env's IDLE meta-action: it keeps its lane and speed).
         warmup: Seconds a vehicle is tracked before its lane changes and alarms count.
         grace: Seconds after a lane change's end before straight driving counts again.
         threshold: Detection threshold.
@@ -205,6 +209,7 @@ class Scenario:
     duration: float = 40.0
     frequency: float = 10.0
     sensor_range: float = 200.0
+    ego: str = "idm"
     warmup: float = 1.0
     grace: float = 2.0
     threshold: float = DEFAULT_THRESHOLD
@@ -221,6 +226,8 @@ class Scenario:
         for name in ("seeds", "calibration_seeds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1; got {getattr(self, name)!r}")
+        if self.ego not in EGO_DRIVERS:
+            raise ValueError(f"ego must be one of {EGO_DRIVERS}; got {self.ego!r}")
         if self.tracks_seeds < 0:
             raise ValueError(f"tracks_seeds must be >= 0; got {self.tracks_seeds!r}")
         if self.tracks_seeds == 0 and any(e.action for e in self.expect):
@@ -279,7 +286,7 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
     for seed in tqdm(seeds, desc=f"{scenario.scenario}/{setting.name} simulate", unit="episode",
                      disable=not progress):
         seen, own = record_episode(env, seed, scenario.steps, scenario.sensor_range,
-                                   scenario.actors)
+                                   scenario.actors, ego_drives=scenario.ego == "idm")
         rows = pd.DataFrame(seen).sort_values(["vehicle", "step"], kind="stable")
         out.append((seed, rows, lane_width, pd.DataFrame(own)))
     env.close()
@@ -360,19 +367,20 @@ def identify(scenario: Scenario, rows: pd.DataFrame, seed: int, noise_index: int
     by_step = rows.sort_values(["step", "vehicle"], kind="stable")
     steps = by_step["step"].to_numpy()
     all_ids, all_xy = by_step["vehicle"].to_numpy(), by_step[["x", "y"]].to_numpy()
+    all_direction = by_step["direction"].to_numpy()
     cuts = np.flatnonzero(np.diff(steps)) + 1
     measured = []
     for part in np.split(np.arange(len(steps)), cuts):
         ids = all_ids[part]
         measured.append((int(steps[part[0]]) if part.size else 0, ids,
-                         noise.measure(ids, all_xy[part], scenario.dt)))
+                         noise.measure(ids, all_xy[part], scenario.dt), all_direction[part]))
     out = {}
     for variant in scenario.bank.variants:
         tracked = scenario.bank.build(variant, scenario.dt, lane_width, shape,
                                       noise_level.white_std)
         chunks = []
-        for step, ids, z in measured:
-            tracked.update(ids, z)
+        for step, ids, z, sign in measured:
+            tracked.update(ids, z, sign)
             if observer is not None and variant == MAIN_VARIANT:
                 observer(step, tracked)
             bank = tracked.bank

@@ -10,7 +10,9 @@ it targets another lane, ``IDLE`` otherwise.
 A **risk event** is a contiguous run of steps in which a pair carries a horizon label other
 than ``none``. It is ``near_term`` if any of its steps is, ``unexpected`` if any step is, its
 fault is the most frequent one, ``inevitable`` if any near-term step is; its outcome is
-``collision`` when the true rectangles of the two vehicles overlap during it.
+``collision`` when the true rectangles of the two vehicles overlap during it, or when
+highway-env reports both crashed while they are within touching distance (the centre distance
+below the rectangle's diagonal: at an angle, axis-aligned rectangles miss some crashes).
 """
 
 from __future__ import annotations
@@ -137,9 +139,12 @@ class RiskRecorder:
         them = self.truth[(self.truth["vehicle"] == other) & (self.truth["step"] >= start)
                           & (self.truth["step"] <= end + 1)].set_index("step")
         us = self.ego.reindex(them.index)
-        overlap = ((np.abs(them["x"] - us["x"]) < limits.length)
-                   & (np.abs(them["y"] - us["y"]) < limits.width))
-        return "collision" if bool(overlap.any()) else "no_collision"
+        dx, dy = (them["x"] - us["x"]).abs(), (them["y"] - us["y"]).abs()
+        overlap = (dx < limits.length) & (dy < limits.width)
+        # highway-env's own crash of both, within touching distance of their rotated shapes
+        crashed = them["crashed"] & us["crashed"].astype(bool) & (
+            np.hypot(dx, dy) < np.hypot(limits.length, limits.width))
+        return "collision" if bool((overlap | crashed).any()) else "no_collision"
 
 
 def summarize_risk(events: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
