@@ -69,6 +69,18 @@ def test_time_to_react_off_course_is_infinite_and_follower_needs_a_lane():
     assert follower == -np.inf  # braking does not help against a follower
 
 
+def test_braking_is_no_way_out_from_oncoming_traffic():
+    # oncoming at 20 m/s, gap 95 m, closing 50 m/s: TTC 1.9 s; steering 2 m at 4 m/s^2 takes 1 s
+    ego, oncoming = state(0, 30), state(100, -20)
+    assert time_to_react(ego, oncoming, CAR, CAR, 5.0, 4.0, free_lane=False) == -np.inf
+    assert time_to_react(ego, oncoming, CAR, CAR, 5.0, 4.0, free_lane=True) == pytest.approx(
+        1.9 - 1.0)
+    assert time_to_react_at(1.5, ego, oncoming, CAR, CAR, 5.0, 4.0, False) == -np.inf
+    # a stopped vehicle whose estimate drifts slightly backwards is still braked for
+    assert time_to_react(ego, state(100, -0.5), CAR, CAR, 5.0, 4.0, False) == pytest.approx(
+        (95 - 30.5 ** 2 / 10) / 30.5)
+
+
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"ego": np.zeros(3)}, "ego must have shape \\(..., 4\\)"),
     ({"other_size": np.array([5.0, np.nan])}, "other_size must be finite"),

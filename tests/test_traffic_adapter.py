@@ -125,6 +125,16 @@ def test_observer_tracks_vehicles_and_is_deterministic(env_id):
         np.testing.assert_array_equal(a, b)
     weights = first[-1][["p_straight", "p_left", "p_right"]].to_numpy()
     np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
+    # world coordinates of the estimates lie within the noise of the true positions
+    env = ManeuverObserver(gym.make(env_id, config=FAST), noise=NoiseModel(0.05))
+    _, info = env.reset(seed=4)
+    for _ in range(10):
+        _, _, _, _, info = env.step(1)
+    truth = {ids: v.position for v, ids in ((v, env._ids.of(v))
+                                            for v in env.unwrapped.road.vehicles)}
+    tracks = info["tracks"]
+    for row in tracks.itertuples():
+        np.testing.assert_allclose([row.world_x, row.world_y], truth[row.vehicle_id], atol=0.5)
 
 
 @pytest.mark.parametrize("env_id", ["highway-v0", "merge-v0"])
@@ -136,9 +146,8 @@ def test_observer_with_risk_reports_every_track_and_the_risk_map(env_id):
         _, _, term, trunc, info = env.step(1)
         if term or trunc:
             break
-    risk, tracks = info["risk"], info["tracks"]
-    assert list(risk.columns) == RISK_COLUMNS
-    np.testing.assert_array_equal(risk["vehicle_id"], tracks["vehicle_id"])
+    risk = info["tracks"]
+    assert list(risk.columns) == TRACK_COLUMNS + RISK_COLUMNS
     assert risk["p_collision"].between(0, 1).all()
     assert set(risk["horizon"]) <= {"near_term", "long_horizon", "none"}
     assert list(info["risk_map"]["action"]) == list(ACTIONS)

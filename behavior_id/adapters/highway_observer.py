@@ -4,9 +4,11 @@ At every step the observer reads the vehicles within the sensor range, converts 
 to the ISO 8855 road frame (:mod:`.road_frame`), adds measurement noise drawn from its own
 generator (seeded from the reset seed, never ``env.np_random``, so the same seed gives the same
 traffic at every noise level), and steps one batched maneuver bank for all tracked vehicles.
-``info["tracks"]`` is a table with one row per tracked vehicle. With ``risk`` settings, it also
-assesses the ego against every track (:class:`~behavior_id.core.pair_risk.RiskAssessor`):
-``info["risk"]`` has one row per track, ``info["risk_map"]`` the ego's candidate maneuvers.
+``info["tracks"]`` is a table with one row per tracked vehicle (:data:`TRACK_COLUMNS`): its
+stable id, its estimate in the road frame and in highway-env's world coordinates, and its
+maneuver probabilities. With ``risk`` settings, the observer also assesses the ego against every
+track (:class:`~behavior_id.core.pair_risk.RiskAssessor`): the table gains the pair's risk
+(:data:`RISK_COLUMNS`) and ``info["risk_map"]`` has the ego's candidate maneuvers.
 """
 
 from __future__ import annotations
@@ -26,9 +28,13 @@ from behavior_id.core.pair_risk import RiskAssessor, RiskSettings
 from behavior_id.core.risk_map import ACTIONS, action_of_side
 from behavior_id.core.tracked_bank import TrackedBank
 
-TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "p_straight", "p_left", "p_right"]
-RISK_COLUMNS = ["vehicle_id", "p_collision", "time_to_conflict_s", "ttc_s", "time_to_react_s",
-                "horizon", "expectation", "at_fault", "avoidability"]
+#: Columns of ``info["tracks"]``: road frame [m, m/s] (y left), world [m] (highway-env's, y right).
+TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "world_x", "world_y", "p_straight",
+                 "p_left", "p_right"]
+#: Columns ``info["tracks"]`` gains with risk settings: the pair's risk against the ego.
+RISK_COLUMNS = ["p_collision", "time_to_conflict_s", "ttc_s", "time_to_react_s", "horizon",
+                "expectation", "at_fault", "avoidability"]
+MAP_COLUMNS = ["action", "p_collision", "time_to_conflict_s", "horizon", "expectation"]
 
 
 class ManeuverObserver(gym.Wrapper):
@@ -108,27 +114,29 @@ class ManeuverObserver(gym.Wrapper):
 
     def _observe(self) -> dict[str, Any]:
         env = self.env.unwrapped
-        snapshot = observe(env, self._frame, self._ids, self.sensor_range)
+        snapshot = observe(env, self._frame, self._ids, self.sensor_range, truth=False)
         z = self._noise.measure(snapshot.ids, snapshot.xy, self.dt)
         self.tracks.update(snapshot.ids, z, snapshot.direction)
         bank = self.tracks.bank
-        out: dict[str, Any] = {"tracks": pd.DataFrame(
-            np.column_stack([self.tracks.ids, bank.x, bank.weights]),
-            columns=TRACK_COLUMNS).astype({"vehicle_id": np.int64})}
+        ids = self.tracks.ids
+        world = np.array([self._frame.world(vid, x, y) for vid, x, y in
+                          zip(ids.tolist(), bank.x[:, 0].tolist(), bank.x[:, 2].tolist(),
+                              strict=True)]).reshape(len(ids), 2)
+        # tables from dicts of columns: a 2-D block with a cast costs several times more
+        columns = [ids, *bank.x.T, *world.T, *bank.weights.T]
+        table = dict(zip(TRACK_COLUMNS, columns, strict=True))
+        out: dict[str, Any] = {}
         if self.assessor is not None:
             ego = env.vehicle
             x, y = self._frame.coordinates(self._ids.of(ego), ego)
             vx, vy = velocity(env.road.network, ego)
             action = action_of_side(lane_truth(env.road.network, ego)[2])
-            risk = self.assessor.step(self.tracks.ids, bank, np.array([x, vx, y, vy]), action)
-            out["risk"] = pd.DataFrame({
-                "vehicle_id": self.tracks.ids, "p_collision": risk.p_collision,
-                "time_to_conflict_s": risk.time_to_conflict, "ttc_s": risk.ttc,
-                "time_to_react_s": risk.time_to_react, "horizon": risk.horizon,
-                "expectation": risk.expectation, "at_fault": risk.at_fault,
-                "avoidability": risk.avoidability}, columns=RISK_COLUMNS)
-            out["risk_map"] = pd.DataFrame({
-                "action": ACTIONS, "p_collision": risk.map_p_collision,
-                "time_to_conflict_s": risk.map_time_to_conflict,
-                "horizon": risk.map_horizon, "expectation": risk.map_expectation})
+            risk = self.assessor.step(ids, bank, np.array([x, vx, y, vy]), action)
+            table.update(zip(RISK_COLUMNS, (
+                risk.p_collision, risk.time_to_conflict, risk.ttc, risk.time_to_react,
+                risk.horizon, risk.expectation, risk.at_fault, risk.avoidability), strict=True))
+            out["risk_map"] = pd.DataFrame(dict(zip(MAP_COLUMNS, (
+                ACTIONS, risk.map_p_collision, risk.map_time_to_conflict, risk.map_horizon,
+                risk.map_expectation), strict=True)))
+        out["tracks"] = pd.DataFrame(table)
         return out

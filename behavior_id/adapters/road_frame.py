@@ -71,6 +71,20 @@ class RoadFrame:
         self._frames[vehicle_id] = (edge, dx, dy)
         return s + dx, y + dy
 
+    def world(self, vehicle_id: int, x: float, y: float) -> tuple[float, float]:
+        """highway-env world position of a road-frame point ``(x, y)`` [m] of a vehicle.
+
+        The inverse of :meth:`coordinates`, in the frame the vehicle was last seen in (for an
+        estimate of its position: its y is highway-env's, pointing right).
+
+        Raises:
+            KeyError: If the vehicle was never seen.
+        """
+        edge, dx, dy = self._frames[vehicle_id]
+        lane = self.network.get_lane((edge[0], edge[1], 0))
+        wx, wy = lane.position(x - dx, -(y - dy))  # ISO y left; highway-env lateral right
+        return float(wx), float(wy)
+
 
 def velocity(network: Any, vehicle: Any) -> tuple[float, float]:
     """Road-frame velocity ``(vx, vy)`` [m/s] of a vehicle.

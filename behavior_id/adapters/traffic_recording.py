@@ -7,6 +7,7 @@ simulated episode can feed banks at every noise level and setting).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -57,7 +58,8 @@ class Snapshot:
     direction: np.ndarray
 
 
-def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) -> Snapshot:
+def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float,
+            truth: bool = True) -> Snapshot:
     """Read every vehicle within ``sensor_range`` [m] of the ego vehicle.
 
     Args:
@@ -65,28 +67,37 @@ def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float) ->
         frame: The road frame of its road.
         ids: The episode's vehicle ids.
         sensor_range: Sensor range [m], Euclidean, around the ego vehicle.
+        truth: Whether to read the lane truth too (for scoring; an online observer does not
+            need it, and the snapshot's ``truth`` is then empty).
 
     Returns:
         The snapshot, vehicles in id order.
     """
-    ego = env.vehicle
+    ego, network = env.vehicle, env.road.network
+    ex, ey = float(ego.position[0]), float(ego.position[1])
     rows = []
     for vehicle in env.road.vehicles:  # gathers positions only; filtering is batched later
-        if vehicle is ego or np.linalg.norm(vehicle.position - ego.position) > sensor_range:
+        if vehicle is ego or math.hypot(vehicle.position[0] - ex,
+                                        vehicle.position[1] - ey) > sensor_range:
             continue
         vid = ids.of(vehicle)
-        rows.append((vid, *frame.coordinates(vid, vehicle),
-                     *lane_truth(env.road.network, vehicle), float(vehicle.speed),
-                     float(vehicle.crashed), *vehicle.position,
-                     direction(env.road.network, vehicle)))
+        row = (vid, *frame.coordinates(vid, vehicle), *vehicle.position,
+               direction(network, vehicle))
+        if truth:
+            row += (*lane_truth(network, vehicle), float(vehicle.speed),
+                    float(vehicle.crashed))
+        rows.append(row)
     rows.sort(key=lambda row: row[0])
-    table = np.array(rows, dtype=np.float64).reshape(len(rows), 12)
-    truth = {name: table[:, 3 + i] for i, name in enumerate(TRUTH_FIELDS)}
-    for name in ("lane", "target", "side"):
-        truth[name] = truth[name].astype(np.int64)
-    truth["crashed"] = truth["crashed"].astype(bool)
-    return Snapshot(ids=table[:, 0].astype(np.int64), xy=table[:, 1:3], truth=truth,
-                    world_xy=table[:, 9:11], direction=table[:, 11].astype(np.int64))
+    width = 6 + len(TRUTH_FIELDS) if truth else 6
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), width)
+    fields: dict[str, np.ndarray] = {}
+    if truth:
+        fields = {name: table[:, 6 + i] for i, name in enumerate(TRUTH_FIELDS)}
+        for name in ("lane", "target", "side"):
+            fields[name] = fields[name].astype(np.int64)
+        fields["crashed"] = fields["crashed"].astype(bool)
+    return Snapshot(ids=table[:, 0].astype(np.int64), xy=table[:, 1:3], truth=fields,
+                    world_xy=table[:, 3:5], direction=table[:, 5].astype(np.int64))
 
 
 def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:

@@ -181,6 +181,20 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
         log_lik[i] = -0.5 * (m + math.log(det) + 2.0 * LOG_2PI)  # log N(e; 0, E)
 
 
+@njit(cache=True)
+def propagate_kernel(x, P, p, Q, dt, means, covs):
+    """``H`` repeated EKF predicts of ``N`` filters (:func:`predict_kernel`), without updates.
+
+    Args:
+        x, P, p, Q, dt: As for :func:`predict_kernel`.
+        means, covs: Outputs (H, N, 4), (H, N, 4, 4): step ``t`` holds ``f`` applied ``t + 1``
+            times.
+    """
+    predict_kernel(x, P, p, Q, dt, means[0], covs[0])
+    for t in range(1, means.shape[0]):  # x = f(x), P = F P F' + Q
+        predict_kernel(means[t - 1], covs[t - 1], p, Q, dt, means[t], covs[t])
+
+
 def flat_predict_inputs(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray
                         ) -> tuple[tuple[int, ...], dict[str, np.ndarray]]:
     """Broadcast the predict inputs over their leading axes and flatten them for the kernel.

@@ -49,10 +49,7 @@ def propagate(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, d
     dt = positive_scalar("dt", dt)
     n = f["x"].shape[0]
     means, covs = np.empty((int(steps), n, 4)), np.empty((int(steps), n, 4, 4))
-    x, P = f["x"], f["P"]
-    for t in range(int(steps)):  # x = f(x), P = F P F' + Q, checked once above
-        kalman.predict_kernel(x, P, f["params"], f["Q"], dt, means[t], covs[t])
-        x, P = means[t], covs[t]
+    kalman.propagate_kernel(f["x"], f["P"], f["params"], f["Q"], dt, means, covs)
     return (np.moveaxis(means, 0, 1).reshape((*batch, int(steps), 4)),
             np.moveaxis(covs, 0, 1).reshape((*batch, int(steps), 4, 4)))
 

@@ -19,6 +19,9 @@ aligned with the lane, of length ``L`` and width ``W`` [m]. With ``dx = x_o - x_
   ``t_steer = TTC - t_y``. The time to react is the later of the two (``-inf`` for a way that
   is not open: braking does not help against a follower, steering needs a free lane), and
   ``inf`` off a collision course. Negative means the collision can no longer be avoided.
+  Braking is no way out from oncoming traffic: against a vehicle ahead that drives towards the
+  ego (``vx_o < -ONCOMING`` = -1 m/s, a margin for the noise of a stopped vehicle's estimate)
+  only steering counts.
 * **Time to react at a predicted conflict** (:func:`time_to_react_at`): the same with the
   conflict time ``t_c`` of a prediction in place of the TTC, for conflicts that constant
   velocity does not see (a vehicle steering into the ego's lane). Braking must start while the
@@ -32,6 +35,9 @@ from __future__ import annotations
 import numpy as np
 
 from behavior_id.core.argument_checks import positive_scalar
+
+#: Speed [m/s] towards the ego above which a vehicle ahead counts as oncoming.
+ONCOMING = 1.0
 
 
 def _pair(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray, other_size: np.ndarray
@@ -49,13 +55,13 @@ def _pair(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray, other_size: 
     half_width = 0.5 * (ego_size[..., 1] + other_size[..., 1])
     lateral = np.abs(other[..., 2] - ego[..., 2])
     closing = (ego[..., 1] - other[..., 1]) * np.sign(dx)
-    return dx, gap, half_width - lateral, closing, ego[..., 1]
+    return dx, gap, half_width - lateral, closing, ego[..., 1], other[..., 1]
 
 
 def time_to_collision(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
                       other_size: np.ndarray) -> np.ndarray:
     """TTC [s] ``(...)`` (see the module docstring); sizes are ``(length, width)`` [m]."""
-    _, gap, overlap, closing, _ = _pair(ego, other, ego_size, other_size)
+    _, gap, overlap, closing, *_ = _pair(ego, other, ego_size, other_size)
     touching = (overlap > 0) & (gap <= 0)
     course = (overlap > 0) & (closing > 0)
     ttc = np.divide(np.maximum(gap, 0.0), closing, out=np.full(np.shape(gap), np.inf),
@@ -66,7 +72,7 @@ def time_to_collision(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
 def time_headway(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
                  other_size: np.ndarray) -> np.ndarray:
     """Time headway [s] ``(...)`` of the ego behind ``other`` in its lane, else ``inf``."""
-    dx, gap, overlap, _, speed = _pair(ego, other, ego_size, other_size)
+    dx, gap, overlap, _, speed, _ = _pair(ego, other, ego_size, other_size)
     leader = (dx > 0) & (overlap > 0) & (speed > 0)
     return np.divide(np.maximum(gap, 0.0), speed, out=np.full(np.shape(gap), np.inf),
                      where=leader)
@@ -97,14 +103,14 @@ def time_to_react(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray,
     """
     b = positive_scalar("max_braking", max_braking)
     a_y = positive_scalar("max_lateral_accel", max_lateral_accel)
-    dx, gap, overlap, closing, _ = _pair(ego, other, ego_size, other_size)
+    dx, gap, overlap, closing, _, other_vx = _pair(ego, other, ego_size, other_size)
     ttc = time_to_collision(ego, other, ego_size, other_size)
     course = np.isfinite(ttc)
     safe_closing = np.where(closing > 0, closing, 1.0)
     return _later_way(
         (gap - closing ** 2 / (2 * b)) / safe_closing,  # braking: (g - c^2 / 2b) / c
         ttc - np.sqrt(2 * np.maximum(overlap, 0.0) / a_y),  # steering: TTC - sqrt(2 d / a_y)
-        dx, closing, free_lane, course)
+        dx, closing, other_vx, free_lane, course)
 
 
 def time_to_react_at(t_conflict: np.ndarray, ego: np.ndarray, other: np.ndarray,
@@ -116,19 +122,21 @@ def time_to_react_at(t_conflict: np.ndarray, ego: np.ndarray, other: np.ndarray,
     """
     b = positive_scalar("max_braking", max_braking)
     a_y = positive_scalar("max_lateral_accel", max_lateral_accel)
-    dx, _, _, closing, _ = _pair(ego, other, ego_size, other_size)
+    dx, _, _, closing, _, other_vx = _pair(ego, other, ego_size, other_size)
     t_c = np.asarray(t_conflict, dtype=np.float64)
     clearance = 0.5 * (np.asarray(ego_size)[..., 1] + np.asarray(other_size)[..., 1])
     return _later_way(t_c - closing / (2 * b), t_c - np.sqrt(2 * clearance / a_y), dx,
-                      closing, free_lane, np.isfinite(t_c))
+                      closing, other_vx, free_lane, np.isfinite(t_c))
 
 
 def _later_way(t_brake: np.ndarray, t_steer: np.ndarray, dx: np.ndarray, closing: np.ndarray,
-               free_lane: np.ndarray | bool, course: np.ndarray) -> np.ndarray:
+               other_vx: np.ndarray, free_lane: np.ndarray | bool, course: np.ndarray
+               ) -> np.ndarray:
     """The later of braking and steering, each where it is open; ``inf`` off course.
 
-    Braking helps only behind a leader that the ego closes on; steering needs a free lane.
+    Braking helps only behind a leader that the ego closes on and that does not come towards
+    it (oncoming); steering needs a free lane.
     """
-    t_brake = np.where((dx > 0) & (closing > 0), t_brake, -np.inf)
+    t_brake = np.where((dx > 0) & (closing > 0) & (other_vx >= -ONCOMING), t_brake, -np.inf)
     t_steer = np.where(np.asarray(free_lane, bool), t_steer, -np.inf)
     return np.where(course, np.maximum(t_brake, t_steer), np.inf)

@@ -31,6 +31,7 @@ HORIZONS = ("near_term", "long_horizon", "none")
 EXPECTATIONS = ("expected", "unexpected")
 FAULTS = ("other", "ego")
 AVOIDABILITY = ("avoidable", "inevitable", "")
+_HORIZON_NAMES = np.array(HORIZONS)
 #: Chi-square quantile of the "no model explains" test.
 QUANTILE = 0.99
 
@@ -44,7 +45,8 @@ def horizon_label(time_to_conflict: np.ndarray, response_time: float = 1.5,
         raise ValueError(f"response_time must not exceed the horizon ({horizon!r} s); "
                          f"got {response_time!r}")
     t = np.asarray(time_to_conflict, dtype=np.float64)
-    return np.select([t <= response_time, t <= horizon], HORIZONS[:2], HORIZONS[2])
+    # index 0 within the response time, 1 within the horizon, 2 beyond (response <= horizon)
+    return _HORIZON_NAMES[2 - (t <= horizon).astype(np.int64) - (t <= response_time)]
 
 
 def nis_bound(window: int, measurement_dim: int = 2, quantile: float = QUANTILE) -> float:
