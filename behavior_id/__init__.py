@@ -1,8 +1,12 @@
 """behavior_id: identify and predict the maneuvers of traffic participants (MMAE)."""
 
+from behavior_id import registration
 from behavior_id.core.constant_velocity import ConstantVelocity
 from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.mmae_bank import MMAEBank
 
 __all__ = ["ConstantVelocity", "MMAEBank", "SinusoidalLaneChange"]
 __version__ = "0.1.0"
+
+registration.register_envs()  # behavior_id/highway-v0, ... for gymnasium.make
+

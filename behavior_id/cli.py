@@ -76,6 +76,23 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("file", type=Path)
     cal.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
     cal.add_argument("--no-progress", action="store_true")
+    plan = sub.add_parser("plan", help="compare the risk-aware planner (MMAE and constant-"
+                                       "velocity predictions) with IDLE and random actions")
+    plan.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
+    plan.add_argument("--episodes", type=_positive_int, default=100,
+                      help="episodes per policy (seeds 0 .. N-1)")
+    plan.add_argument("--workers", type=_positive_int, default=1, help="local processes")
+    plan.add_argument("--policies", nargs="+", help="a subset of mmae, constant_velocity, "
+                                                    "idle, random")
+    plan.add_argument("--setting", help="lane-change setting (default the scenario's first)")
+    plan.add_argument("--noise", help="noise level (default the scenario's first)")
+    plan.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
+    plan.add_argument("--no-progress", action="store_true")
+    render = sub.add_parser("render", help="render an episode of the MMAE planner as a GIF")
+    render.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
+    render.add_argument("--out", type=Path, required=True, help="the GIF to write")
+    render.add_argument("--seed", type=int, default=0)
+    render.add_argument("--seconds", type=float, help="length (default the scenario's)")
     bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop")
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
@@ -114,6 +131,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             table = traffic.calibrate(scenario, not args.no_progress)
             write_csv(table, traffic.calibration_path(out))
             print(table.to_string(index=False))
+        elif args.command in ("plan", "render"):
+            from behavior_id.studies import planning, traffic
+
+            module, scenario = _load(args.file)
+            if module is not traffic:
+                raise ConfigError(f"{args.file}: {args.command} takes a scenario file")
+            if args.command == "plan":
+                out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+                summary = planning.run(scenario, out, args.episodes, workers=args.workers,
+                                       policies=args.policies or planning.POLICIES,
+                                       setting=args.setting, noise=args.noise,
+                                       progress=not args.no_progress)
+                print(planning.markdown(summary), end="")
+                print(f"wrote {out}/")
+            else:
+                from behavior_id.studies import episode_video
+
+                path = episode_video.render(scenario, args.out, args.seed, args.seconds)
+                print(f"wrote {path}")
         elif args.command == "benchmark":
             from behavior_id.bank_benchmark import run_benchmark
             from behavior_id.observer_benchmark import run_observer_benchmark

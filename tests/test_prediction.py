@@ -10,7 +10,7 @@ from filterpy.kalman import KalmanFilter
 from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.maneuver_bank import lane_target_models
 from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.prediction import predict_bank, propagate
+from behavior_id.core.prediction import predict_bank, predict_constant_velocity, propagate
 
 SEEDS = range(5)
 DT = 0.1
@@ -64,6 +64,28 @@ def test_constant_velocity_prediction_closed_form_with_a_coarser_step(seed):
         x, P = F @ x, F @ P @ F.T + Qs
         np.testing.assert_allclose(pred.means[0, 0, t], x, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(pred.covs[0, 0, t], P, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_constant_velocity_baseline_propagates_the_combined_estimate(seed):
+    """Behaviors off: the bank's combined estimate (eqs (4)-(5)) at constant velocity."""
+    rng = np.random.default_rng(seed)
+    models = lane_target_models(4.0, 0.3, 1.0)
+    x0 = rng.normal(0, 1, (3, 4)) + np.array([0, 25, 0, 0])
+    bank = MMAEBank(models, DT, 1e-3 * np.eye(4), 0.01 * np.eye(2), x0,
+                    helpers.random_spd(rng, 4, 0.5), n_tracks=3)
+    for k in range(4):
+        bank.step(rng.normal(0, 0.3, (3, 2)) + np.array([2.5 * k, 0]))
+    pred = predict_constant_velocity(bank, horizon=1.0, step=0.25, tracks=np.array([2, 0]))
+    assert pred.means.shape == (2, 1, 4, 4)
+    np.testing.assert_array_equal(pred.weights, np.ones((2, 1)))
+    F, Qs = cv_matrix(0.25), bank.Q[0] * 2.5
+    for row, track in enumerate([2, 0]):
+        x, P = bank.x[track], bank.P[track]
+        for t in range(4):
+            x, P = F @ x, F @ P @ F.T + Qs
+            np.testing.assert_allclose(pred.means[row, 0, t], x, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(pred.covs[row, 0, t], P, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -105,10 +105,10 @@ def test_observer_tracks_vehicles_and_is_deterministic(env_id):
     def run(noise):
         env = ManeuverObserver(gym.make(env_id, config=FAST), noise=NoiseModel(noise))
         _, info = env.reset(seed=4)
-        tables, positions = [info["tracks"]], []
+        tables, positions = [pd.DataFrame(info["tracks"])], []
         for _ in range(20):
             _, _, term, trunc, info = env.step(1)
-            tables.append(info["tracks"])
+            tables.append(pd.DataFrame(info["tracks"]))
             positions.append(np.array([v.position for v in env.unwrapped.road.vehicles]))
             if term or trunc:
                 break
@@ -132,7 +132,7 @@ def test_observer_tracks_vehicles_and_is_deterministic(env_id):
         _, _, _, _, info = env.step(1)
     truth = {ids: v.position for v, ids in ((v, env._ids.of(v))
                                             for v in env.unwrapped.road.vehicles)}
-    tracks = info["tracks"]
+    tracks = pd.DataFrame(info["tracks"])
     for row in tracks.itertuples():
         np.testing.assert_allclose([row.world_x, row.world_y], truth[row.vehicle_id], atol=0.5)
 
@@ -146,12 +146,13 @@ def test_observer_with_risk_reports_every_track_and_the_risk_map(env_id):
         _, _, term, trunc, info = env.step(1)
         if term or trunc:
             break
-    risk = info["tracks"]
+    risk = pd.DataFrame(info["tracks"])
     assert list(risk.columns) == TRACK_COLUMNS + RISK_COLUMNS
     assert risk["p_collision"].between(0, 1).all()
     assert set(risk["horizon"]) <= {"near_term", "long_horizon", "none"}
-    assert list(info["risk_map"]["action"]) == list(ACTIONS)
-    assert info["risk_map"]["p_collision"].between(0, 1).all()
+    risk_map = pd.DataFrame(info["risk_map"])
+    assert list(risk_map["action"]) == list(ACTIONS)
+    assert risk_map["p_collision"].between(0, 1).all()
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [

@@ -9,6 +9,11 @@ stable id, its estimate in the road frame and in highway-env's world coordinates
 maneuver probabilities. With ``risk`` settings, the observer also assesses the ego against every
 track (:class:`~behavior_id.core.pair_risk.RiskAssessor`): the table gains the pair's risk
 (:data:`RISK_COLUMNS`) and ``info["risk_map"]`` has the ego's candidate maneuvers.
+
+The tables are dicts of equal-length numpy columns (labels as object arrays):
+``pandas.DataFrame(info["tracks"])`` makes a DataFrame of one. Plain arrays keep ``info``
+comparable by gymnasium's checker (a DataFrame's truth value is ambiguous) and cost a tenth of
+building DataFrames at every step.
 """
 
 from __future__ import annotations
@@ -17,14 +22,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pandas as pd
 
 from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
 from behavior_id.adapters.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.core.pair_risk import RiskAssessor, RiskSettings
+from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
 from behavior_id.core.risk_map import ACTIONS, action_of_side
 from behavior_id.core.tracked_bank import TrackedBank
 
@@ -76,6 +80,15 @@ class ManeuverObserver(gym.Wrapper):
         self.risk_settings = risk
         self.tracks: TrackedBank | None = None
         self.assessor: RiskAssessor | None = None
+        #: The ego's road-frame state ``(x, vx, y, vy)`` at the latest step.
+        self.ego_state = np.zeros(4)
+        #: The latest :class:`~behavior_id.core.pair_risk.PairRisk` (with risk settings).
+        self.risk: PairRisk | None = None
+        self._seeds = np.random.SeedSequence()  # until a reset brings a seed
+
+    def vehicle_id(self, vehicle: Any) -> int:
+        """The stable id of a highway-env vehicle in this episode (as in ``info["tracks"]``)."""
+        return self._ids.of(vehicle)
 
     @property
     def dt(self) -> float:
@@ -84,13 +97,22 @@ class ManeuverObserver(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
-        """Reset the environment, the tracks and the noise generator (seeded from ``seed``)."""
+        """Reset the environment, the tracks and the noise generator.
+
+        The noise generator is seeded from ``seed``; without one, from the next child of the
+        last seed's ``SeedSequence``, so that ``reset(seed=s)`` then ``reset()`` repeats.
+        """
         obs, info = self.env.reset(seed=seed, options=options)
         road = self.env.unwrapped.road
         self._frame, self._ids = RoadFrame(road.network), VehicleIds()
         for vehicle in road.vehicles:
             self._ids.of(vehicle)
-        self._noise = MeasurementNoise(self.noise_model, np.random.default_rng(seed))
+        if seed is not None:
+            self._seeds = np.random.SeedSequence(seed)
+            rng = np.random.default_rng(seed)
+        else:  # an unseeded reset continues from the last seed, as highway-env's traffic does
+            rng = np.random.default_rng(self._seeds.spawn(1)[0])
+        self._noise = MeasurementNoise(self.noise_model, rng)
         lane_width = float(road.network.lanes_list()[0].width)
         self.tracks = self.bank_config.build(self.bank_config.variants[-1], self.dt, lane_width,
                                              self.shape, self.noise_model.white_std)
@@ -122,21 +144,25 @@ class ManeuverObserver(gym.Wrapper):
         world = np.array([self._frame.world(vid, x, y) for vid, x, y in
                           zip(ids.tolist(), bank.x[:, 0].tolist(), bank.x[:, 2].tolist(),
                               strict=True)]).reshape(len(ids), 2)
-        # tables from dicts of columns: a 2-D block with a cast costs several times more
-        columns = [ids, *bank.x.T, *world.T, *bank.weights.T]
+        # copies: the bank's arrays change in place at the next step
+        columns = [ids.copy(), *bank.x.T.copy(), *world.T, *bank.weights.T.copy()]
         table = dict(zip(TRACK_COLUMNS, columns, strict=True))
         out: dict[str, Any] = {}
+        ego = env.vehicle
+        x, y = self._frame.coordinates(self._ids.of(ego), ego)
+        vx, vy = velocity(env.road.network, ego)
+        self.ego_state = np.array([x, vx, y, vy])
         if self.assessor is not None:
-            ego = env.vehicle
-            x, y = self._frame.coordinates(self._ids.of(ego), ego)
-            vx, vy = velocity(env.road.network, ego)
             action = action_of_side(lane_truth(env.road.network, ego)[2])
-            risk = self.assessor.step(ids, bank, np.array([x, vx, y, vy]), action)
+            risk = self.risk = self.assessor.step(ids, bank, self.ego_state, action)
             table.update(zip(RISK_COLUMNS, (
                 risk.p_collision, risk.time_to_conflict, risk.ttc, risk.time_to_react,
-                risk.horizon, risk.expectation, risk.at_fault, risk.avoidability), strict=True))
-            out["risk_map"] = pd.DataFrame(dict(zip(MAP_COLUMNS, (
-                ACTIONS, risk.map_p_collision, risk.map_time_to_conflict, risk.map_horizon,
-                risk.map_expectation), strict=True)))
-        out["tracks"] = pd.DataFrame(table)
+                *(labels.astype(object) for labels in (risk.horizon, risk.expectation,
+                                                       risk.at_fault, risk.avoidability))),
+                             strict=True))
+            out["risk_map"] = dict(zip(MAP_COLUMNS, (
+                np.array(ACTIONS, dtype=object), risk.map_p_collision,
+                risk.map_time_to_conflict, risk.map_horizon.astype(object),
+                risk.map_expectation.astype(object)), strict=True))
+        out["tracks"] = table
         return out

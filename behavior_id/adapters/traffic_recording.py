@@ -8,6 +8,7 @@ simulated episode can feed banks at every noise level and setting).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -111,22 +112,30 @@ def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:
             *lane_truth(env.road.network, ego), float(ego.speed), float(ego.crashed))
 
 
-def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None
-             ) -> gym.Env:
+def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None,
+             render_mode: str | None = None) -> gym.Env:
     """Create a highway-env environment, rejecting ``config`` keys it does not know.
+
+    The configuration takes effect at the next reset; the observation and action spaces are
+    redefined from it at once.
 
     Args:
         env_id: Environment id, e.g. ``highway-v0``.
         config: User configuration; every key must be one of the environment's.
         settings: The testbed's own settings (frequencies, vehicle class, duration), applied
             where the environment has such a key.
+        render_mode: highway-env's render mode (``None`` or ``"rgb_array"``).
 
     Raises:
         ValueError: On an unknown environment id or config key.
     """
-    if env_id not in gym.registry:
-        raise ValueError(f"env = {env_id!r} is not a registered environment")
-    env = gym.make(env_id)
+    if env_id not in gym.registry or not str(gym.registry[env_id].entry_point).startswith(
+            "highway_env"):
+        raise ValueError(f"env = {env_id!r} is not a registered highway-env environment")
+    with warnings.catch_warnings():
+        # merge-v0 is highway-env's merge; gymnasium only notes that a merge-v1 exists
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
+        env = gym.make(env_id, render_mode=render_mode)
     known = type(env.unwrapped).default_config()
     unknown = sorted(set(config) - set(known))
     if unknown:
@@ -135,6 +144,7 @@ def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | Non
                          f"(known: {', '.join(sorted(known))})")
     env.unwrapped.configure({**config, **{k: v for k, v in (settings or {}).items()
                                          if k in known}})
+    env.unwrapped.define_spaces()
     return env
 
 

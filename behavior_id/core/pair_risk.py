@@ -29,7 +29,7 @@ import numpy as np
 
 from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.prediction import Prediction, predict_bank
+from behavior_id.core.prediction import Prediction, predict_bank, predict_constant_velocity
 from behavior_id.core.risk_map import (
     EgoLimits,
     candidate_models,
@@ -49,6 +49,9 @@ from behavior_id.core.risk_taxonomy import (
     unexplained,
 )
 
+#: Predictors of the other vehicles (:attr:`RiskSettings.prediction`).
+PREDICTIONS = ("behaviors", "constant_velocity")
+
 
 @dataclass(frozen=True)
 class RiskSettings:
@@ -65,6 +68,9 @@ class RiskSettings:
         safe_braking: Deceleration a lane change may force on its follower [m/s^2].
         divider_y: Lateral position of the divider to the oncoming side [m] (ISO y), or
             ``None`` for a one-way road.
+        prediction: ``behaviors`` (every model of the bank, weighted by its weights) or
+            ``constant_velocity`` (behavior identification switched off: each track's combined
+            estimate at constant velocity, and no lane-change target for the rules).
         limits: The ego's candidate maneuvers and limits.
     """
 
@@ -77,6 +83,7 @@ class RiskSettings:
     stop_speed: float = 1.0
     safe_braking: float = 3.0
     divider_y: float | None = None
+    prediction: str = "behaviors"
     limits: EgoLimits = field(default_factory=EgoLimits)
 
     def __post_init__(self) -> None:
@@ -91,6 +98,8 @@ class RiskSettings:
                              f"got {self.response_time!r}")
         if not 0 < self.p_min < 1:
             raise ValueError(f"p_min must be in (0, 1); got {self.p_min!r}")
+        if self.prediction not in PREDICTIONS:
+            raise ValueError(f"prediction must be one of {PREDICTIONS}; got {self.prediction!r}")
         if not isinstance(self.nis_window, int) or self.nis_window < 1:
             raise ValueError(f"nis_window must be an integer >= 1; got {self.nis_window!r}")
 
@@ -324,10 +333,16 @@ class RiskAssessor:
             models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
                                       self.damping)
             self._candidates[float(centre)] = models
-        prediction = predict_bank(bank, s.horizon, s.step, gated(bank.x, ego, s.gate, s.horizon))
+        near = gated(bank.x, ego, s.gate, s.horizon)
+        if s.prediction == "behaviors":
+            prediction, weights = predict_bank(bank, s.horizon, s.step, near), bank.weights
+        else:  # no behaviors: constant velocity, every track straight for the rules
+            prediction = predict_constant_velocity(bank, s.horizon, s.step, near)
+            weights = np.zeros_like(bank.weights)
+            weights[:, 0] = 1.0
         # the ego knows its state; its candidates get the lane-keeping model's noise
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
                                         bank.Q[0] * (s.step / bank.dt), s.step,
                                         len(prediction.times))
         return assess(prediction, bank.x, nis, ego, ego_action, candidates, self.lane_width,
-                      self.lane_centres, s, weights=bank.weights)
+                      self.lane_centres, s, weights=weights)

@@ -20,6 +20,7 @@ import numpy as np
 
 from behavior_id.core import kalman
 from behavior_id.core.argument_checks import positive_scalar
+from behavior_id.core.constant_velocity import ConstantVelocity
 from behavior_id.core.mixture import combine
 from behavior_id.core.mmae_bank import MMAEBank
 
@@ -82,6 +83,40 @@ class Prediction:
                 self.covs[..., POSITION, :][..., POSITION])
 
 
+def _horizon_steps(bank: MMAEBank, horizon: float, step: float | None) -> tuple[float, int]:
+    horizon = positive_scalar("horizon", horizon)
+    step = bank.dt if step is None else positive_scalar("step", step)
+    if step > horizon:
+        raise ValueError(f"step must not exceed the horizon ({horizon!r} s); got {step!r}")
+    return step, round(horizon / step)
+
+
+def predict_constant_velocity(bank: MMAEBank, horizon: float = HORIZON,
+                              step: float | None = None, tracks: np.ndarray | None = None
+                              ) -> Prediction:
+    """Propagate each track's combined estimate at constant velocity: no behaviors.
+
+    The baseline with behavior identification switched off: one model per track (paper eq.
+    6, ``vy`` kept), from the bank's combined estimate (eqs (4)-(5)), with the process noise of
+    the bank's first model, weight 1.
+
+    Args:
+        bank: The bank.
+        horizon: Prediction horizon [s].
+        step: Prediction step [s]; default the bank's sampling time.
+        tracks: Indices of the tracks to predict; default all.
+
+    Returns:
+        The prediction, with ``M = 1``.
+    """
+    step, steps = _horizon_steps(bank, horizon, step)
+    rows = slice(None) if tracks is None else np.asarray(tracks, dtype=np.int64)
+    x, P = bank.x[rows], bank.P[rows]
+    means, covs = propagate(x[:, None], P[:, None], ConstantVelocity().params,
+                            bank.Q[0] * (step / bank.dt), step, steps)
+    return Prediction(step * np.arange(1, steps + 1), np.ones((len(x), 1)), means, covs)
+
+
 def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = None,
                  tracks: np.ndarray | None = None) -> Prediction:
     """Propagate every model of every track of a bank over the horizon.
@@ -99,11 +134,7 @@ def predict_bank(bank: MMAEBank, horizon: float = HORIZON, step: float | None = 
         ValueError: If the horizon or the step is not positive, or the step exceeds the
             horizon.
     """
-    horizon = positive_scalar("horizon", horizon)
-    step = bank.dt if step is None else positive_scalar("step", step)
-    if step > horizon:
-        raise ValueError(f"step must not exceed the horizon ({horizon!r} s); got {step!r}")
-    steps = round(horizon / step)
+    step, steps = _horizon_steps(bank, horizon, step)
     Q = bank.Q * (step / bank.dt)  # noise per prediction step
     rows = slice(None) if tracks is None else np.asarray(tracks, dtype=np.int64)
     means, covs = propagate(bank.model_x[rows], bank.model_P[rows], bank.model_params[rows], Q,

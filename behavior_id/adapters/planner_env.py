@@ -1,0 +1,230 @@
+"""A planner's environment: highway-env with behaviors, predictions and the risk map observed.
+
+:class:`BehaviorEnv` is a ``gymnasium.Env`` that runs a highway-env environment under the
+:class:`~behavior_id.adapters.highway_observer.ManeuverObserver` and adds to highway-env's own
+observation, in a declared ``spaces.Dict``:
+
+* ``vehicles``: the ``k_nearest`` tracked vehicles, nearest first (road-frame distance to the
+  ego): ``present`` (1 for a real row, 0 for padding), ``behavior`` (p_straight, p_left,
+  p_right), ``state`` (the combined estimate relative to the ego: ``x - x_ego`` [m], ``vx``
+  [m/s], ``y - y_ego`` [m], ``vy`` [m/s], ISO 8855 road frame, y to the left) and ``predicted``
+  (the mixture's mean position relative to the ego's current one at each horizon time [m]).
+  Gymnasium wants finite bounds: speeds are clipped to +-100 m/s, positions to the sensor range
+  plus 100 m (and 100 m/s over the horizon for the predictions);
+* ``risk_map``: for each action of highway-env's ``DiscreteMetaAction`` (``LANE_LEFT``,
+  ``IDLE``, ``LANE_RIGHT``, ``FASTER``, ``SLOWER``): ``p_collision``, ``time_to_conflict``
+  [s] (capped at the horizon: a conflict-free action reads the horizon, and its horizon class
+  is ``none``), ``horizon`` (index in
+  :data:`~behavior_id.core.risk_taxonomy.HORIZONS`) and ``expectation`` (index in
+  :data:`~behavior_id.core.risk_taxonomy.EXPECTATIONS`);
+* ``action_mask``: 1 for the actions highway-env offers now.
+
+``info["tracks"]`` and ``info["risk_map"]`` are the observer's tables. The ids
+``behavior_id/highway-v0``, ``behavior_id/merge-v0`` and ``behavior_id/two-way-v0`` are
+registered with ``gymnasium.register`` on ``import behavior_id``.
+
+``render()`` (``render_mode="rgb_array"``) returns highway-env's offscreen frame with every
+tracked vehicle coloured by its most likely maneuver and ringed by its risk label.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from behavior_id.adapters.frame_overlay import MANEUVER_COLORS, RING_COLORS, annotate
+from behavior_id.adapters.highway_observer import ManeuverObserver
+from behavior_id.adapters.traffic_recording import make_env
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.measurement_noise import NoiseModel
+from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.prediction import predict_bank, predict_constant_velocity
+from behavior_id.core.risk_map import ACTIONS
+from behavior_id.core.risk_taxonomy import EXPECTATIONS, HORIZONS
+
+#: Bound of the observed speeds [m/s] (the observation clips to it).
+MAX_SPEED = 100.0
+
+
+
+class BehaviorEnv(gym.Env):
+    """highway-env with the testbed's behaviors, predictions and risk map in the observation.
+
+    Args:
+        env_id: The highway-env environment, e.g. ``highway-v0``.
+        config: highway-env configuration overrides (unknown keys are errors).
+        render_mode: ``None`` or ``"rgb_array"``.
+        noise_std: White measurement noise of the observed positions [m].
+        noise: A full noise model (white, Brownian, dropouts); overrides ``noise_std``.
+        settings: The testbed's highway-env settings (frequencies, vehicle class, duration),
+            applied where the environment has the key.
+        k_nearest: Tracked vehicles in the observation.
+        sensor_range: Sensor range around the ego [m].
+        risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them.
+        shape: Lane-change shape of the traffic (see ``behavior-id calibrate``).
+        bank: Bank settings.
+
+    Raises:
+        ValueError: On a bad argument; the message names it and shows its value.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, env_id: str = "highway-v0", config: dict[str, Any] | None = None,
+                 render_mode: str | None = None, *, noise_std: float = 0.05,
+                 noise: NoiseModel | None = None, settings: dict[str, Any] | None = None,
+                 k_nearest: int = 5, sensor_range: float = 200.0,
+                 risk: RiskSettings | dict[str, Any] | None = None,
+                 shape: LaneChangeShape | None = None,
+                 bank: ManeuverBankConfig | None = None) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        if config is not None and not isinstance(config, dict):
+            raise ValueError(f"config must be a dict of highway-env keys; got {config!r}")
+        if not isinstance(k_nearest, int) or isinstance(k_nearest, bool) or k_nearest < 1:
+            raise ValueError(f"k_nearest must be an integer >= 1; got {k_nearest!r}")
+        if isinstance(risk, dict):
+            risk = RiskSettings(**risk)
+        elif risk is None:
+            risk = RiskSettings()
+        elif not isinstance(risk, RiskSettings):
+            raise ValueError(f"risk must be a RiskSettings or a dict of its fields; got {risk!r}")
+        self.render_mode = render_mode
+        self.k_nearest = k_nearest
+        if noise is None:
+            noise = NoiseModel(white_std=noise_std)
+        settings = {**(settings or {}), **({"offscreen_rendering": True} if render_mode else {})}
+        inner = make_env(env_id, dict(config or {}), settings, render_mode=render_mode)
+        self.observer = ManeuverObserver(inner, noise=noise,
+                                         sensor_range=sensor_range, shape=shape, bank=bank,
+                                         risk=risk)
+        self.risk_settings = risk
+        self.action_space = inner.action_space
+        steps = round(risk.horizon / risk.step)
+        k, c = k_nearest, len(ACTIONS)
+        box = spaces.Box
+        reach = self.observer.sensor_range + MAX_SPEED  # a track's last second beyond range
+        self._state_bound = np.array([reach, MAX_SPEED, reach, MAX_SPEED])
+        self._predicted_bound = reach + MAX_SPEED * risk.horizon
+        self.observation_space = spaces.Dict({
+            "original": finite_space(inner.observation_space, inner.unwrapped.observation_type),
+            "vehicles": spaces.Dict({
+                "present": spaces.MultiBinary(k),
+                "behavior": box(0.0, 1.0, (k, 3), np.float64),
+                "state": box(-np.tile(self._state_bound, (k, 1)),
+                             np.tile(self._state_bound, (k, 1)), (k, 4), np.float64),
+                "predicted": box(-self._predicted_bound, self._predicted_bound, (k, steps, 2),
+                                 np.float64)}),
+            "risk_map": spaces.Dict({
+                "p_collision": box(0.0, 1.0, (c,), np.float64),
+                "time_to_conflict": box(0.0, risk.horizon, (c,), np.float64),
+                "horizon": spaces.MultiDiscrete([len(HORIZONS)] * c),
+                "expectation": spaces.MultiDiscrete([len(EXPECTATIONS)] * c)}),
+            "action_mask": spaces.MultiBinary(c)})
+
+    @property
+    def highway(self) -> Any:
+        """The unwrapped highway-env environment."""
+        return self.observer.env.unwrapped
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Reset highway-env, the tracks and the noise generator (seeded from ``seed``)."""
+        super().reset(seed=seed)
+        obs, info = self.observer.reset(seed=seed, options=options)
+        return self._observation(obs), info
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Step highway-env with a meta-action, then observe, identify and assess."""
+        obs, reward, terminated, truncated, info = self.observer.step(action)
+        return self._observation(obs), float(reward), terminated, truncated, info
+
+    def _observation(self, original: Any) -> dict[str, Any]:
+        observer, k = self.observer, self.k_nearest
+        bank, ego = observer.tracks.bank, observer.ego_state
+        risk, s = observer.risk, self.risk_settings
+        nearest = np.argsort(np.hypot(bank.x[:, 0] - ego[0], bank.x[:, 2] - ego[2]),
+                             kind="stable")[:k]
+        steps = round(s.horizon / s.step)
+        present = np.zeros(k, dtype=np.int8)
+        behavior = np.zeros((k, 3))
+        state = np.zeros((k, 4))
+        predicted = np.zeros((k, steps, 2))
+        if nearest.size:
+            m = nearest.size
+            present[:m] = 1
+            behavior[:m] = bank.weights[nearest]
+            state[:m] = np.clip(bank.x[nearest] - np.array([ego[0], 0.0, ego[2], 0.0]),
+                                -self._state_bound, self._state_bound)
+            predict = predict_bank if s.prediction == "behaviors" else predict_constant_velocity
+            means, _ = predict(bank, s.horizon, s.step, nearest).mixture()
+            predicted[:m] = np.clip(means[..., [0, 2]] - ego[[0, 2]], -self._predicted_bound,
+                                    self._predicted_bound)
+        mask = np.zeros(len(ACTIONS), dtype=np.int8)
+        mask[list(self.highway.get_available_actions())] = 1
+        return {
+            "original": original,
+            "vehicles": {"present": present, "behavior": behavior, "state": state,
+                         "predicted": predicted},
+            "risk_map": {
+                "p_collision": np.clip(risk.map_p_collision, 0.0, 1.0),
+                "time_to_conflict": np.minimum(risk.map_time_to_conflict, s.horizon),
+                "horizon": np.array([HORIZONS.index(h) for h in risk.map_horizon.tolist()]),
+                "expectation": (risk.map_expectation == EXPECTATIONS[1]).astype(np.int64)},
+            "action_mask": mask}
+
+    def render(self) -> np.ndarray | None:
+        """highway-env's frame, vehicles coloured by maneuver and ringed by risk label."""
+        if self.render_mode is None:
+            return None
+        highway = self.highway
+        tracks = self.observer.tracks
+        by_id = {self.observer.vehicle_id(v): v for v in highway.road.vehicles}
+        weights = tracks.bank.weights
+        names = ("straight", "left", "right")
+        tracked = set()
+        for row, vid in enumerate(tracks.ids.tolist()):
+            vehicle = by_id.get(vid)
+            if vehicle is not None and vehicle is not highway.vehicle:
+                vehicle.color = MANEUVER_COLORS[names[int(np.argmax(weights[row]))]]
+                tracked.add(vid)
+        for vid, vehicle in by_id.items():
+            if vid not in tracked and vehicle is not highway.vehicle:
+                vehicle.color = MANEUVER_COLORS["untracked"]
+        frame = highway.render()
+        if highway.viewer is not None and not highway.viewer.enabled:
+            # highway-env disables drawing under SDL_VIDEODRIVER=dummy, which gives black
+            # frames; offscreen surfaces draw fine, so enable it and draw again
+            highway.viewer.enabled = True
+            frame = highway.render()
+        labels = self.observer.risk.horizon
+        rings = [(highway.viewer.sim_surface.pos2pix(*by_id[vid].position), str(label))
+                 for vid, label in zip(tracks.ids.tolist(), labels.tolist(), strict=True)
+                 if vid in by_id and label in RING_COLORS]
+        return annotate(frame, rings, highway.viewer.sim_surface.pix(2.5))
+
+    def close(self) -> None:
+        """Close highway-env and its viewer."""
+        self.observer.close()
+
+
+def finite_space(space: spaces.Space, observation_type: Any) -> spaces.Space:
+    """highway-env's observation space with finite bounds, as gymnasium's checker asks.
+
+    highway-env declares ``Box(-inf, inf)`` for its ``Kinematics`` observation even though it
+    normalises and clips the features to [-1, 1] by default; that is what we declare then.
+    Other infinite bounds become the dtype's largest finite value, which contains every finite
+    observation.
+    """
+    if not isinstance(space, spaces.Box) or np.all(np.isfinite(space.low) & np.isfinite(
+            space.high)):
+        return space
+    if getattr(observation_type, "normalize", False) and getattr(observation_type, "clip",
+                                                                 False):
+        return spaces.Box(-1.0, 1.0, space.shape, space.dtype)
+    big = np.finfo(space.dtype).max
+    return spaces.Box(np.clip(space.low, -big, big), np.clip(space.high, -big, big),
+                      space.shape, space.dtype)

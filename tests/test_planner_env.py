@@ -1,0 +1,106 @@
+"""The planner's environment: registration, gymnasium's checker, determinism, bad arguments."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import behavior_id  # noqa: F401 - registers behavior_id/*
+from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS
+from behavior_id.core.risk_map import ACTIONS
+from behavior_id.registration import HIGHWAY_ENVS
+
+FAST = {"simulation_frequency": 10, "policy_frequency": 10}
+
+
+@pytest.fixture(autouse=True)
+def _offscreen(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+
+
+@pytest.mark.parametrize("name", HIGHWAY_ENVS)
+def test_check_env_passes_with_no_warnings(name):
+    env = gym.make(f"behavior_id/{name}", config=FAST)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning of the checker fails the test
+        check_env(env.unwrapped)  # also renders every declared render mode
+    env.close()
+
+
+def run(seed, actions, **kwargs):
+    env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 20}, **kwargs)
+    obs, info = env.reset(seed=seed)
+    out = [(obs, info)]
+    for action in actions:
+        obs, _, term, trunc, info = env.step(action)
+        out.append((obs, info))
+        if term or trunc:
+            break
+    env.close()
+    return out
+
+
+def flat(obs):
+    return np.concatenate([np.ravel(v).astype(float) for v in
+                           (obs["original"], *obs["vehicles"].values(),
+                            *obs["risk_map"].values(), obs["action_mask"])])
+
+
+def test_seeded_runs_are_deterministic_and_the_observation_is_what_it_says():
+    actions = [1, 3, 1, 0, 1, 4, 1, 1]
+    a, b = run(3, actions), run(3, actions)
+    for (obs_a, info_a), (obs_b, info_b) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(flat(obs_a), flat(obs_b))
+        pd.testing.assert_frame_equal(pd.DataFrame(info_a["tracks"]),
+                                      pd.DataFrame(info_b["tracks"]))
+    obs, info = a[-1]
+    tracks = pd.DataFrame(info["tracks"])
+    assert list(tracks.columns) == TRACK_COLUMNS + RISK_COLUMNS
+    vehicles = obs["vehicles"]
+    present = vehicles["present"].astype(bool)
+    assert present.sum() == min(5, len(tracks))
+    np.testing.assert_allclose(vehicles["behavior"][present].sum(axis=1), 1.0, atol=1e-12)
+    # rows are the nearest tracks, nearest first, relative to the ego
+    distance = np.hypot(vehicles["state"][present, 0], vehicles["state"][present, 2])
+    assert np.all(np.diff(distance) >= 0)
+    # the risk map is the observer's table
+    risk_map = pd.DataFrame(info["risk_map"])
+    assert list(risk_map["action"]) == list(ACTIONS)
+    np.testing.assert_allclose(obs["risk_map"]["p_collision"], risk_map["p_collision"])
+
+
+def test_the_noise_level_does_not_change_the_traffic():
+    actions = [1] * 6
+    low, high = run(5, actions, noise_std=0.01), run(5, actions, noise_std=0.5)
+    for (obs_low, _), (obs_high, _) in zip(low, high, strict=True):
+        np.testing.assert_array_equal(obs_low["original"], obs_high["original"])
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"k_nearest": 0}, "k_nearest must be an integer >= 1; got 0"),
+    ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'; got 'human'"),
+    ({"risk": {"horizon": -1.0}}, "horizon must be a finite number > 0; got -1.0"),
+    ({"config": {"lanes_cont": 3}}, "unknown highway-env key 'lanes_cont'"),
+    ({"noise_std": -0.1}, "white_std must be >= 0; got -0.1"),
+    ({"env_id": "CartPole-v1"}, "'CartPole-v1' is not a registered highway-env environment"),
+])
+def test_bad_arguments_name_the_value(kwargs, match):
+    from behavior_id.adapters.planner_env import BehaviorEnv
+
+    with pytest.raises(ValueError, match=match):
+        BehaviorEnv(**kwargs)
+
+
+def test_frames_are_not_blank_under_the_dummy_video_driver():
+    env = gym.make("behavior_id/highway-v0", config=FAST, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(1)
+    frame = env.render()
+    env.close()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 10  # the road, the vehicles and the legend, not one flat colour
