@@ -103,7 +103,9 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
     the longest-tracked completed lane change of the last lane-change setting in
     ``tracks.csv``, with the true onset, boundary crossing, end and detection marked.
     ``variants.png``: share identified before the crossing, median latency and false alarms of
-    each bank variant, per lane-change setting and noise level.
+    each bank variant, per lane-change setting and noise level. ``latency_histograms.png``
+    (:func:`plot_latency_histograms`) and, with a risk map, ``risk_timeline.png``
+    (:func:`plot_risk_timeline`).
 
     Returns:
         The paths written.
@@ -162,4 +164,98 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
     written.append(write_with(out / "variants.png",
                               lambda tmp: fig.savefig(tmp, format="png", dpi=120)))
     plt.close(fig)
+    if len(events):
+        written.append(plot_latency_histograms(events, variant, out / "latency_histograms.png",
+                                               title))
+    risk_map_path, risk_events_path = out / "risk_map.csv", out / "risk_events.csv"
+    if risk_map_path.is_file() and risk_events_path.is_file():
+        risk_map = pd.read_csv(risk_map_path, keep_default_na=False)
+        if len(risk_map):
+            written.append(plot_risk_timeline(
+                risk_map, pd.read_csv(risk_events_path, keep_default_na=False),
+                out / "risk_timeline.png", title))
     return written
+
+
+def plot_latency_histograms(events: pd.DataFrame, variant: str, path: Path, title: str
+                            ) -> Path:
+    """Detection latency of ``variant`` per maneuver (columns) and noise level (rows).
+
+    One histogram per lane-change setting in each panel; events never identified are counted
+    in the panel's title.
+    """
+    events = events[events["variant"] == variant]
+    noises = list(dict.fromkeys(events["noise"]))
+    maneuvers = [m for m in ("left", "right") if m in set(events["maneuver"])]
+    settings = list(dict.fromkeys(events["setting"]))
+    fig, axes = plt.subplots(len(noises), len(maneuvers), squeeze=False, sharex=True,
+                             figsize=(4.2 * len(maneuvers), 1.9 * len(noises) + 0.8),
+                             layout="constrained")
+    top = max(1.0, float(np.nanmax(events["latency_s"], initial=1.0)))
+    bins = np.linspace(0.0, top, 25)
+    for (i, noise), (j, maneuver) in ((a, b) for a in enumerate(noises)
+                                      for b in enumerate(maneuvers)):
+        ax = axes[i, j]
+        cell = events[(events["noise"] == noise) & (events["maneuver"] == maneuver)]
+        for setting in settings:
+            latency = cell.loc[cell["setting"] == setting, "latency_s"]
+            ax.hist(latency.dropna(), bins=bins, alpha=0.6, label=setting)
+        ax.set_title(f"{maneuver}, {noise}: {len(cell)} events, "
+                     f"{int(cell['latency_s'].isna().sum())} not identified", fontsize=8)
+        ax.tick_params(labelsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("latency from onset [s]", fontsize=8)
+    axes[0, 0].legend(fontsize=7, title="lane changes", title_fontsize=7)
+    fig.suptitle(f"{title}\n{variant} bank: detection latency", fontsize=9)
+    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+    plt.close(fig)
+    return out
+
+
+HORIZON_COLORS = {"near_term": "tab:red", "long_horizon": "gold"}
+
+
+def plot_risk_timeline(risk_map: pd.DataFrame, risk_events: pd.DataFrame, path: Path,
+                       title: str) -> Path:
+    """The ego's risk against time, for the first episode of ``risk_map.csv``.
+
+    Top: each candidate maneuver's worst probability of collision over the horizon, the ego's
+    current maneuver drawn thick. Bottom: the risk events of that episode, one row per other
+    vehicle, coloured by horizon class and hatched when unexpected.
+    """
+    first = risk_map.iloc[0]
+    keys = ["setting", "noise", "seed"]
+    episode = risk_map[(risk_map[keys] == first[keys]).all(axis=1)]
+    actions = [c.removeprefix("p_") for c in episode.columns if c.startswith("p_")]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9.0, 5.2), sharex=True,
+                                      height_ratios=[3, 2], layout="constrained")
+    t = episode["t_s"].to_numpy()
+    for action in actions:
+        current = (episode["ego_action"] == action).to_numpy()
+        line, = top.plot(t, episode[f"p_{action}"], lw=1.0, label=action)
+        top.plot(t, np.where(current, episode[f"p_{action}"], np.nan), lw=3.5,
+                 color=line.get_color())
+    top.set_ylabel("worst probability of\ncollision over the horizon")
+    top.set_ylim(-0.02, 1.02)
+    top.legend(fontsize=7, ncols=len(actions), loc="upper right", title="candidate (thick: "
+               "the ego's maneuver)", title_fontsize=7)
+    events = risk_events[(risk_events[keys] == first[keys]).all(axis=1)]
+    others = sorted(set(events["other_id"]))
+    for row, other in enumerate(others):
+        for e in events[events["other_id"] == other].itertuples():
+            bottom.barh(row, max(e.end_s - e.start_s, 0.1), left=e.start_s,
+                        color=HORIZON_COLORS.get(e.horizon, "tab:gray"),
+                        hatch="//" if e.expectation == "unexpected" else None,
+                        edgecolor="black", lw=0.5)
+    bottom.set_yticks(range(len(others)), [f"vehicle {o}" for o in others], fontsize=7)
+    bottom.set_xlabel("time [s]")
+    bottom.set_ylabel("risk events")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in HORIZON_COLORS.values()]
+    handles.append(plt.Rectangle((0, 0), 1, 1, fill=False, hatch="//"))
+    bottom.legend(handles, ["near-term", "long-horizon", "unexpected"], fontsize=7,
+                  loc="upper right")
+    fig.suptitle(f"{title}\nthe ego's risk: {first['setting']}, {first['noise']}, "
+                 f"seed {int(first['seed'])}", fontsize=9)
+    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+    plt.close(fig)
+    return out

@@ -18,6 +18,7 @@ building DataFrames at every step.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -85,6 +86,8 @@ class ManeuverObserver(gym.Wrapper):
         #: The latest :class:`~behavior_id.core.pair_risk.PairRisk` (with risk settings).
         self.risk: PairRisk | None = None
         self._seeds = np.random.SeedSequence()  # until a reset brings a seed
+        #: Called after highway-env's reset and before the first observation, if set.
+        self.before_observing: Callable[[], None] | None = None
 
     def vehicle_id(self, vehicle: Any) -> int:
         """The stable id of a highway-env vehicle in this episode (as in ``info["tracks"]``)."""
@@ -103,6 +106,8 @@ class ManeuverObserver(gym.Wrapper):
         last seed's ``SeedSequence``, so that ``reset(seed=s)`` then ``reset()`` repeats.
         """
         obs, info = self.env.reset(seed=seed, options=options)
+        if self.before_observing is not None:
+            self.before_observing()  # e.g. place scripted vehicles before the first look
         road = self.env.unwrapped.road
         self._frame, self._ids = RoadFrame(road.network), VehicleIds()
         for vehicle in road.vehicles:

@@ -29,6 +29,7 @@ tracked vehicle coloured by its most likely maneuver and ringed by its risk labe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -37,6 +38,7 @@ from gymnasium import spaces
 
 from behavior_id.adapters.frame_overlay import MANEUVER_COLORS, RING_COLORS, annotate
 from behavior_id.adapters.highway_observer import ManeuverObserver
+from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 from behavior_id.adapters.traffic_recording import make_env
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
@@ -61,6 +63,8 @@ class BehaviorEnv(gym.Env):
         noise: A full noise model (white, Brownian, dropouts); overrides ``noise_std``.
         settings: The testbed's highway-env settings (frequencies, vehicle class, duration),
             applied where the environment has the key.
+        actors: Scripted vehicles placed at every reset and triggered as time goes on
+            (:mod:`behavior_id.adapters.scripted_actors`; a scenario's ``[[actors]]``).
         k_nearest: Tracked vehicles in the observation.
         sensor_range: Sensor range around the ego [m].
         risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them.
@@ -76,6 +80,7 @@ class BehaviorEnv(gym.Env):
     def __init__(self, env_id: str = "highway-v0", config: dict[str, Any] | None = None,
                  render_mode: str | None = None, *, noise_std: float = 0.05,
                  noise: NoiseModel | None = None, settings: dict[str, Any] | None = None,
+                 actors: Sequence[Any] = (),
                  k_nearest: int = 5, sensor_range: float = 200.0,
                  risk: RiskSettings | dict[str, Any] | None = None,
                  shape: LaneChangeShape | None = None,
@@ -94,6 +99,8 @@ class BehaviorEnv(gym.Env):
             raise ValueError(f"risk must be a RiskSettings or a dict of its fields; got {risk!r}")
         self.render_mode = render_mode
         self.k_nearest = k_nearest
+        self.actors = tuple(actors)
+        self._scripted: list[Any] = []
         if noise is None:
             noise = NoiseModel(white_std=noise_std)
         settings = {**(settings or {}), **({"offscreen_rendering": True} if render_mode else {})}
@@ -134,11 +141,17 @@ class BehaviorEnv(gym.Env):
               ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Reset highway-env, the tracks and the noise generator (seeded from ``seed``)."""
         super().reset(seed=seed)
+        self.observer.before_observing = self._place_actors
         obs, info = self.observer.reset(seed=seed, options=options)
         return self._observation(obs), info
 
+    def _place_actors(self) -> None:
+        self._scripted = place_actors(self.highway, self.actors) if self.actors else []
+
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Step highway-env with a meta-action, then observe, identify and assess."""
+        if self.actors:
+            trigger_actors(self.highway, self.actors, self._scripted, float(self.highway.time))
         obs, reward, terminated, truncated, info = self.observer.step(action)
         return self._observation(obs), float(reward), terminated, truncated, info
 

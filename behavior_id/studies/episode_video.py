@@ -1,0 +1,65 @@
+"""An episode of the risk-aware planner as an animated GIF (``behavior-id render``).
+
+The scenario's environment, configuration, scripted actors, first lane-change setting and first
+noise level run in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` with
+``render_mode="rgb_array"``; the MMAE-fed planner drives the ego. Every frame is highway-env's
+offscreen image with each tracked vehicle coloured by its most likely maneuver and ringed by
+its risk label (:mod:`behavior_id.adapters.frame_overlay`).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from PIL import Image
+
+from behavior_id.atomic_io import write_with
+from behavior_id.config_loading import ConfigError
+from behavior_id.studies.traffic import Scenario, shapes
+
+#: highway-env's frame size [px] for the videos (its default is 600 x 150).
+FRAME = {"screen_width": 900, "screen_height": 200}
+
+
+def frames(scenario: Scenario, seed: int, seconds: float | None = None) -> list:
+    """The RGB frames of one episode, one per step (the first after the reset)."""
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
+    from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.core.risk_aware_planner import choose_action
+
+    setting = scenario.lane_change[0]
+    shape = shapes(scenario, Path("results") / scenario.scenario, False)[setting.name]
+    env = BehaviorEnv(scenario.env, scenario.env_config, render_mode="rgb_array",
+                      noise=scenario.noise[0].model(),
+                      settings={**scenario.env_settings(setting), **FRAME},
+                      sensor_range=scenario.sensor_range, risk=scenario.risk, shape=shape,
+                      bank=scenario.bank, actors=scenario.actors)
+    obs, _ = env.reset(seed=seed)
+    out = [env.render()]
+    steps = scenario.steps if seconds is None else round(seconds * scenario.frequency)
+    for _ in range(steps):
+        risk_map = obs["risk_map"]
+        action = choose_action(risk_map["p_collision"], risk_map["horizon"],
+                               obs["action_mask"])
+        obs, _, terminated, truncated, _ = env.step(action)
+        out.append(env.render())
+        if terminated or truncated:
+            break
+    env.close()
+    return out
+
+
+def render(scenario: Scenario, path: str | Path, seed: int = 0,
+           seconds: float | None = None) -> Path:
+    """Write the episode's GIF atomically (real time: one frame per step)."""
+    if seconds is not None and not seconds > 0:
+        raise ConfigError(f"--seconds must be > 0; got {seconds!r}")
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ConfigError(f"--out must name a .gif file; got {str(path)!r}")
+    images = [Image.fromarray(frame) for frame in frames(scenario, seed, seconds)]
+    duration = round(1000 * scenario.dt)  # [ms] per frame
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_with(path, lambda tmp: images[0].save(
+        tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0))

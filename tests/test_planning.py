@@ -1,0 +1,88 @@
+"""``behavior-id plan`` and ``behavior-id render``: tables, statistics, determinism, a GIF."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+from scipy import stats
+
+from behavior_id.cli import main
+from behavior_id.config_loading import ConfigError, load_toml
+from behavior_id.studies import episode_video, planning, traffic
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def short(name: str, seconds: float) -> traffic.Scenario:
+    path = ROOT / "scenarios" / f"{name}.toml"
+    return dataclasses.replace(traffic.load(path, load_toml(path)), duration=seconds)
+
+
+@pytest.fixture(autouse=True)
+def _offscreen(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+
+
+def test_plan_tables_do_not_depend_on_the_number_of_workers(tmp_path):
+    scenario = short("cut_in_avoidable", 1.5)
+    one = planning.run(scenario, tmp_path / "one", 2, workers=1, progress=False)
+    two = planning.run(scenario, tmp_path / "two", 2, workers=2, progress=False)
+    pd.testing.assert_frame_equal(one, two)
+    for name in ("plan_episodes.csv", "plan_summary.csv", "plan_summary.md"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    episodes = pd.read_csv(tmp_path / "one" / "plan_episodes.csv")
+    assert list(episodes["policy"]) == [p for p in planning.POLICIES for _ in range(2)]
+    assert episodes["duration_s"].le(1.5 + 1e-9).all()
+    assert (tmp_path / "one" / "plan.png").stat().st_size > 0
+
+
+def test_summary_statistics_against_closed_forms():
+    crashed = {"mmae": [False] * 18 + [True] * 2, "idle": [False] * 10 + [True] * 10}
+    rows = [{"policy": p, "seed": i, "crashed": c, "mean_speed_mps": 20.0 + i % 3,
+             "lane_changes": i % 2, "duration_s": 40.0}
+            for p, values in crashed.items() for i, c in enumerate(values)]
+    summary = planning.summarize(pd.DataFrame(rows)).set_index("policy")
+    # Wilson interval: (k + z^2/2 +- z sqrt(k (n-k)/n + z^2/4)) / (n + z^2)
+    z, n, k = stats.norm.ppf(0.975), 20, 2
+    centre, half = k + z * z / 2, z * math.sqrt(k * (n - k) / n + z * z / 4)
+    assert summary.loc["mmae", "crash_rate"] == pytest.approx(0.1)
+    assert summary.loc["mmae", "crash_rate_low"] == pytest.approx((centre - half) / (n + z * z))
+    assert summary.loc["mmae", "crash_rate_high"] == pytest.approx((centre + half) / (n + z * z))
+    # one-sided Fisher: P(X <= 2) for X ~ hypergeometric(40 episodes, 12 crashes, 20 drawn)
+    assert summary.loc["idle", "p_mmae_crashes_less"] == pytest.approx(
+        stats.hypergeom.cdf(2, 40, 12, 20))
+    speeds = np.array([20.0 + i % 3 for i in range(20)])
+    low = speeds.mean() - stats.t.ppf(0.975, 19) * speeds.std(ddof=1) / math.sqrt(20)
+    assert summary.loc["mmae", "mean_speed_mps_low"] == pytest.approx(low)
+    assert "| mmae | 20 | 10 % [" in planning.markdown(summary.reset_index())
+
+
+def test_plan_rejects_unknown_names(tmp_path):
+    scenario = short("cut_in_avoidable", 1.0)
+    with pytest.raises(ConfigError, match="unknown policy 'greedy'"):
+        planning.run(scenario, tmp_path, 1, policies=["greedy"], progress=False)
+    with pytest.raises(ConfigError, match="unknown noise level 'loud'"):
+        planning.run(scenario, tmp_path, 1, noise="loud", progress=False)
+
+
+def test_render_writes_a_gif_of_non_blank_frames(tmp_path):
+    path = episode_video.render(short("cut_in_avoidable", 1.0), tmp_path / "episode.gif")
+    image = Image.open(path)
+    assert image.n_frames == 11  # the reset and ten steps
+    image.seek(5)
+    frame = np.asarray(image.convert("RGB"))
+    assert frame.shape == (200, 900, 3) and frame.std() > 10
+
+
+def test_cli_render_and_plan_errors_are_one_line(tmp_path, capsys):
+    assert main(["render", str(ROOT / "scenarios" / "oncoming.toml"), "--out",
+                 str(tmp_path / "x.png")]) == 2
+    assert "--out must name a .gif file" in capsys.readouterr().err
+    assert main(["plan", str(ROOT / "experiments" / "paper_stage1.toml")]) == 2
+    assert "plan takes a scenario file" in capsys.readouterr().err
