@@ -104,3 +104,13 @@ def test_frames_are_not_blank_under_the_dummy_video_driver():
     env.close()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 10  # the road, the vehicles and the legend, not one flat colour
+
+
+def test_readme_planner_quick_start_runs_and_is_at_most_15_lines():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text[text.index("## Planners"):]
+    code = section[section.index("```python") + len("```python"):section.index("```\n", 10)]
+    assert len(code.strip().splitlines()) <= 15
+    exec(compile(code.replace("range(100)", "range(5)"), "README", "exec"), {})
