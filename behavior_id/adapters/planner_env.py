@@ -65,6 +65,9 @@ class BehaviorEnv(gym.Env):
             applied where the environment has the key.
         actors: Scripted vehicles placed at every reset and triggered as time goes on
             (:mod:`behavior_id.adapters.scripted_actors`; a scenario's ``[[actors]]``).
+        duration: Episode length [s] after which a step is truncated; ``None`` leaves it to
+            highway-env (``highway-v0`` has its own ``duration``; ``merge-v0`` and
+            ``two-way-v0`` run until the ego crashes).
         k_nearest: Tracked vehicles in the observation.
         sensor_range: Sensor range around the ego [m].
         risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them.
@@ -80,7 +83,7 @@ class BehaviorEnv(gym.Env):
     def __init__(self, env_id: str = "highway-v0", config: dict[str, Any] | None = None,
                  render_mode: str | None = None, *, noise_std: float = 0.05,
                  noise: NoiseModel | None = None, settings: dict[str, Any] | None = None,
-                 actors: Sequence[Any] = (),
+                 actors: Sequence[Any] = (), duration: float | None = None,
                  k_nearest: int = 5, sensor_range: float = 200.0,
                  risk: RiskSettings | dict[str, Any] | None = None,
                  shape: LaneChangeShape | None = None,
@@ -99,6 +102,9 @@ class BehaviorEnv(gym.Env):
             raise ValueError(f"risk must be a RiskSettings or a dict of its fields; got {risk!r}")
         self.render_mode = render_mode
         self.k_nearest = k_nearest
+        if duration is not None and not (isinstance(duration, int | float) and duration > 0):
+            raise ValueError(f"duration must be None or > 0 [s]; got {duration!r}")
+        self.duration = duration
         self.actors = tuple(actors)
         self._scripted: list[Any] = []
         if noise is None:
@@ -153,6 +159,8 @@ class BehaviorEnv(gym.Env):
         if self.actors:
             trigger_actors(self.highway, self.actors, self._scripted, float(self.highway.time))
         obs, reward, terminated, truncated, info = self.observer.step(action)
+        if self.duration is not None and self.highway.time >= self.duration - 1e-9:
+            truncated = True
         return self._observation(obs), float(reward), terminated, truncated, info
 
     def _observation(self, original: Any) -> dict[str, Any]:

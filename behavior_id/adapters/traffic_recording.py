@@ -7,6 +7,7 @@ simulated episode can feed banks at every noise level and setting).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
@@ -117,7 +118,9 @@ def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | Non
     """Create a highway-env environment, rejecting ``config`` keys it does not know.
 
     The configuration takes effect at the next reset; the observation and action spaces are
-    redefined from it at once.
+    redefined from it at once. gymnasium's ``TimeLimit`` of the registration is left out
+    (``two-way-v0`` registers 15 steps, which assumes highway-env's default policy frequency
+    of 1 Hz): episodes end as highway-env's own ``duration`` says, or as the caller decides.
 
     Args:
         env_id: Environment id, e.g. ``highway-v0``.
@@ -135,7 +138,8 @@ def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | Non
     with warnings.catch_warnings():
         # merge-v0 is highway-env's merge; gymnasium only notes that a merge-v1 exists
         warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
-        env = gym.make(env_id, render_mode=render_mode)
+        spec = dataclasses.replace(gym.spec(env_id), max_episode_steps=None)
+        env = gym.make(spec, render_mode=render_mode)
     known = type(env.unwrapped).default_config()
     unknown = sorted(set(config) - set(known))
     if unknown:

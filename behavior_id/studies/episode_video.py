@@ -34,7 +34,7 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None) -> list:
                       noise=scenario.noise[0].model(),
                       settings={**scenario.env_settings(setting), **FRAME},
                       sensor_range=scenario.sensor_range, risk=scenario.risk, shape=shape,
-                      bank=scenario.bank, actors=scenario.actors)
+                      bank=scenario.bank, actors=scenario.actors, duration=scenario.duration)
     obs, _ = env.reset(seed=seed)
     out = [env.render()]
     steps = scenario.steps if seconds is None else round(seconds * scenario.frequency)

@@ -68,7 +68,8 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
                       settings=scenario.env_settings(setting),
                       sensor_range=scenario.sensor_range,
                       risk=dataclasses.replace(scenario.risk, prediction=prediction),
-                      shape=cell.shape, bank=scenario.bank)
+                      shape=cell.shape, bank=scenario.bank, actors=scenario.actors,
+                      duration=scenario.duration)
     obs, _ = env.reset(seed=cell.seed)
     env.action_space.seed(cell.seed)
     ego = env.highway.vehicle
