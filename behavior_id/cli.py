@@ -18,9 +18,9 @@ DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "scenarios/cut_in_avoidable
 
 
 def _studies() -> dict:
-    from behavior_id.studies import paper_stage1
+    from behavior_id.studies import paper_stage1, paper_stage2
 
-    return {"paper_stage1": paper_stage1}
+    return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2}
 
 
 def _load(path: str | Path) -> tuple[object, object]:

@@ -96,7 +96,7 @@ def test_slow_lane_change_class_lasts_longer():
 def test_unknown_env_config_key_is_rejected():
     with pytest.raises(ValueError, match="unknown highway-env key 'lanes_cont'"):
         make_env("highway-v0", {"lanes_cont": 3})
-    with pytest.raises(ValueError, match="'highway-v9' is not a registered highway-env environment"):
+    with pytest.raises(ValueError, match="'highway-v9' is not a registered highway-env"):
         make_env("highway-v9", {})
 
 

@@ -58,12 +58,15 @@ def lane_target_models(lane_width: float, stiffness: float, damping: float
     return [LaneTarget(target, lane_width, stiffness, damping) for target in TARGETS]
 
 
-def maneuver_models(lane_width: float, length: float, jacobian_form: str = "exact"
-                    ) -> list[MotionModel]:
-    """The three maneuver models in weight-column order: straight, left, right."""
+def maneuver_models(lane_width: float, length: float, jacobian_form: str = "exact",
+                    start: float = 0.0) -> list[MotionModel]:
+    """The three maneuver models in weight-column order: straight, left, right.
+
+    The lane changes run over ``length`` [m] from ``start`` [m].
+    """
     return [ConstantVelocity(),
-            SinusoidalLaneChange("left", lane_width, length, jacobian_form=jacobian_form),
-            SinusoidalLaneChange("right", lane_width, length, jacobian_form=jacobian_form)]
+            *(SinusoidalLaneChange(side, lane_width, length, start=start,
+                                   jacobian_form=jacobian_form) for side in ("left", "right"))]
 
 
 def diagonal(name: str, value: float | tuple[float, ...], size: int) -> np.ndarray:

@@ -168,12 +168,6 @@ def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
     truth = simulate(bank_models[truth_index].params, x0, steps, dt, process)
     z = measure(truth[:, 1:], measurement_eps @ np.linalg.cholesky(R).T)
 
-    bank = MMAEBank(bank_models, dt, Q, R, x0, P0, weight_floor=study.weight_floor)
-    weights = np.empty((seeds, steps + 1, bank.n_models))
-    weights[:, 0] = bank.weights
-    for k in range(steps):
-        bank.step(z[:, k])
-        weights[:, k + 1] = bank.weights
     times = np.arange(steps + 1) * dt
     # the maneuver ends when the truth has covered L past its start (or with the run)
     if maneuver == "straight":
@@ -181,16 +175,41 @@ def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
     else:
         over = truth[:, :, 0] - study.x0[0] > study.length
         end = np.where(over.any(axis=1), times[np.argmax(over, axis=1)], times[-1])
-    detected = detection_time(times, weights, truth_index, 0.0, end, study.threshold)
+    weights, rows = identify(MMAEBank(bank_models, dt, Q, R, x0, P0,
+                                      weight_floor=study.weight_floor),
+                             z, times, truth_index, end, study.threshold)
+    return times, weights, rows.assign(case=case.name, maneuver=maneuver)[RUN_COLUMNS]
+
+
+RUN_COLUMNS = ["case", "maneuver", "seed", "detected", "detection_s", "first_argmax_s",
+               "majority_s", "final_weight"]
+
+
+def identify(bank: MMAEBank, z: np.ndarray, times: np.ndarray, truth_index: int,
+             end: np.ndarray, threshold: float) -> tuple[np.ndarray, pd.DataFrame]:
+    """Step a bank of ``n`` runs through measurements ``z (n, T, 2)`` and score each run.
+
+    The maneuver starts at t = 0 and ends at ``end (n,)`` [s].
+
+    Returns:
+        Weight histories ``(n, T + 1, M)`` and one row per run: ``seed``, ``detected``,
+        ``detection_s``, ``first_argmax_s``, ``majority_s``, ``final_weight``.
+    """
+    n, steps = z.shape[:2]
+    weights = np.empty((n, steps + 1, bank.n_models))
+    weights[:, 0] = bank.weights
+    for k in range(steps):
+        bank.step(z[:, k])
+        weights[:, k + 1] = bank.weights
+    detected = detection_time(times, weights, truth_index, 0.0, end, threshold)
     first = first_argmax_time(times, weights, truth_index, 0.0, end)
     majority = detection_time(times, weights, truth_index, 0.0, end, MAJORITY)
     rows = pd.DataFrame({
-        "case": case.name, "maneuver": maneuver, "seed": np.arange(seeds),
-        "detected": np.isfinite(detected), "detection_s": np.round(detected, 9),
-        "first_argmax_s": np.round(first, 9), "majority_s": np.round(majority, 9),
-        "final_weight": weights[:, -1, truth_index],
+        "seed": np.arange(n), "detected": np.isfinite(detected),
+        "detection_s": np.round(detected, 9), "first_argmax_s": np.round(first, 9),
+        "majority_s": np.round(majority, 9), "final_weight": weights[:, -1, truth_index],
     })
-    return times, weights, rows
+    return weights, rows
 
 
 def summarize(runs: pd.DataFrame) -> pd.DataFrame:

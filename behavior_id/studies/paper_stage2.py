@@ -1,0 +1,206 @@
+"""The paper's second stage: the MMAE bank against truth from single-track vehicle dynamics.
+
+Truth comes from commonroad-vehicle-models' single-track model
+(:mod:`behavior_id.core.single_track`): straight with the steering at zero, and lane changes from
+one period of sinusoidal steering (10 s at 10 m/s, whose 5-95 % lateral transition spans about
+60 m, as the paper reports). The bank is the paper's (constant velocity and the two sinusoidal
+lane-change models) with its lane-change length fixed at 60 m. Measurements add white noise
+``N(0, R)`` to the positions, or Brownian motion (a random walk whose steps are ``N(0, R)``),
+as the paper's table describes.
+
+Random numbers: run ``seed`` draws its standard normals from ``numpy.random.default_rng(seed)``;
+the same draws, scaled by each case's R, serve every case and maneuver (common random numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from behavior_id.atomic_io import write_csv
+from behavior_id.config_loading import build_from_file
+from behavior_id.core import single_track
+from behavior_id.core.detection import DEFAULT_THRESHOLD
+from behavior_id.core.lane_change import JACOBIANS
+from behavior_id.core.maneuver_bank import diagonal, maneuver_models
+from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.studies.paper_stage1 import MANEUVERS, RUN_COLUMNS, identify, summarize
+from behavior_id.study_figures import plot_summary, plot_weights
+
+NOISE_KINDS = ("white", "brownian")
+
+
+@dataclass(frozen=True)
+class Stage2Case:
+    """One cell of the case table.
+
+    Attributes:
+        name: Case name used in the tables.
+        Q: Filter process noise: ``q`` for ``q I`` or the 4 diagonal entries
+            ``(x [m^2], vx [m^2/s^2], y [m^2], vy [m^2/s^2])``.
+        R: Measurement noise (filter and measurements): ``r`` or the 2 diagonal entries [m^2].
+        P0: Initial covariance: ``p`` or the 4 diagonal entries.
+        noise: ``white`` (``N(0, R)`` per sample) or ``brownian`` (a random walk with
+            ``N(0, R)`` steps).
+        start: Where the bank's lane-change models begin [m]; default the study's.
+    """
+
+    name: str
+    Q: float | tuple[float, ...]
+    R: float | tuple[float, ...]
+    P0: float | tuple[float, ...] = 100.0
+    noise: str = "white"
+    start: float | None = None
+
+    def __post_init__(self) -> None:
+        diagonal("Q", self.Q, 4)
+        if np.any(np.diag(diagonal("R", self.R, 2)) <= 0):
+            raise ValueError(f"R must be > 0; got {self.R!r}")
+        diagonal("P0", self.P0, 4)
+        if self.noise not in NOISE_KINDS:
+            raise ValueError(f"noise must be one of {NOISE_KINDS}; got {self.noise!r}")
+        if self.start is not None and not np.isfinite(self.start):
+            raise ValueError(f"start must be finite; got {self.start!r}")
+
+
+@dataclass(frozen=True)
+class Stage2Study:
+    """The experiment file ``experiments/paper_stage2.toml``.
+
+    Attributes:
+        study: Must be ``"paper_stage2"``.
+        cases: The case table.
+        description: Free text.
+        dt: Sampling time [s].
+        duration: Run length [s].
+        speed: The vehicle's constant speed [m/s] (the filters start from it too).
+        period: Steering period of the lane changes [s].
+        lane_width: Lane width [m]: the lane change's lateral offset and the models'.
+        length: The bank's lane-change length L [m] (fixed at 60 m, as in the paper).
+        start: Where the bank's lane-change models begin [m]: 0, the steering's onset, is
+            the paper's known onset; a case may override it.
+        seeds: Monte Carlo runs per cell.
+        threshold: Detection threshold on the true model's weight.
+        maneuvers: Which maneuvers to simulate.
+        weight_floor: Bank weight floor (0: classic MMAE).
+        jacobian_form: ``"exact"`` or the paper's ``"printed"`` Jacobian.
+        figure_cases: Cases that get a weights-against-time PNG per maneuver.
+    """
+
+    study: str
+    cases: tuple[Stage2Case, ...]
+    description: str = ""
+    dt: float = 0.1
+    duration: float = 15.0
+    speed: float = 10.0
+    period: float = 10.0
+    lane_width: float = 3.7
+    length: float = 60.0
+    start: float = 0.0
+    seeds: int = 100
+    threshold: float = DEFAULT_THRESHOLD
+    maneuvers: tuple[str, ...] = MANEUVERS
+    weight_floor: float = 0.0
+    jacobian_form: str = "exact"
+    figure_cases: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.study != "paper_stage2":
+            raise ValueError(f"study must be 'paper_stage2'; got {self.study!r}")
+        for name in ("dt", "duration", "speed", "period", "lane_width", "length"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0; got {value!r}")
+        if not np.isfinite(self.start):
+            raise ValueError(f"start must be finite; got {self.start!r}")
+        if self.seeds < 1:
+            raise ValueError(f"seeds must be >= 1; got {self.seeds!r}")
+        if not 0 < self.threshold < 1:
+            raise ValueError(f"threshold must be in (0, 1); got {self.threshold!r}")
+        for maneuver in self.maneuvers:
+            if maneuver not in MANEUVERS:
+                raise ValueError(f"maneuvers: unknown maneuver {maneuver!r} "
+                                 f"(known: {', '.join(MANEUVERS)})")
+        if self.jacobian_form not in JACOBIANS:
+            raise ValueError(f"jacobian_form must be one of {JACOBIANS}; "
+                             f"got {self.jacobian_form!r}")
+        names = [case.name for case in self.cases]
+        if not names or len(set(names)) != len(names):
+            raise ValueError(f"cases must be non-empty with unique names; got {names!r}")
+        for name in self.figure_cases:
+            if name not in names:
+                raise ValueError(f"figure_cases: unknown case {name!r} (cases: {names})")
+
+
+def load(path: str | Path, data: dict) -> Stage2Study:
+    """Build the study from a parsed experiment file, rejecting unknown keys."""
+    return build_from_file(Stage2Study, path, data)
+
+
+def models(study: Stage2Study, case: Stage2Case) -> list:
+    """The bank's models: straight, and the lane changes over ``length`` from the start."""
+    start = study.start if case.start is None else case.start
+    return maneuver_models(study.lane_width, study.length, study.jacobian_form, start=start)
+
+
+def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int
+             ) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
+    """Every seed of one (case, maneuver) cell as one batched bank.
+
+    Returns:
+        The sample times ``(T,)``, weight histories ``(seeds, T, 3)`` and one row per run.
+    """
+    Q, R, P0 = (diagonal(name, getattr(case, name), k) for name, k in
+                (("Q", 4), ("R", 2), ("P0", 4)))
+    truth = single_track.simulate(maneuver, study.speed, study.period, study.lane_width,
+                                  study.duration, study.dt)
+    steps = len(truth) - 1
+    eps = np.stack([np.random.default_rng(seed).standard_normal((steps, 2))
+                    for seed in range(seeds)]) @ np.linalg.cholesky(R).T
+    if case.noise == "brownian":
+        eps = np.cumsum(eps, axis=1)
+    z = truth[None, 1:, [0, 2]] + eps
+    bank_models = models(study, case)
+    truth_index = [m.name for m in bank_models].index(maneuver)
+    x0 = np.broadcast_to(truth[0], (seeds, 4))
+    times = study.dt * np.arange(steps + 1)
+    # a lane change ends with its steering input; straight driving with the run
+    end = np.full(seeds, times[-1] if maneuver == "straight" else min(study.period, times[-1]))
+    weights, rows = identify(MMAEBank(bank_models, study.dt, Q, R, x0, P0,
+                                      weight_floor=study.weight_floor),
+                             z, times, truth_index, end, study.threshold)
+    return times, weights, rows.assign(case=case.name, maneuver=maneuver)[RUN_COLUMNS]
+
+
+def run(study: Stage2Study, out_dir: str | Path, *, seeds: int | None = None,
+        progress: bool = True) -> pd.DataFrame:
+    """Run the case table and write its tables and figures into ``out_dir``.
+
+    Writes ``detection_times.csv``, ``summary.csv`` (the stage 1 columns), ``summary.png`` and,
+    for each of ``figure_cases``, ``weights_<case>_<maneuver>.png``.
+    """
+    out = Path(out_dir)
+    seeds = study.seeds if seeds is None else seeds
+    cells = [(case, maneuver) for case in study.cases for maneuver in study.maneuvers]
+    tables = []
+    for case, maneuver in tqdm(cells, desc="paper_stage2", unit="cell", disable=not progress):
+        times, weights, rows = run_cell(study, case, maneuver, seeds)
+        tables.append(rows)
+        if case.name in study.figure_cases:
+            start = study.start if case.start is None else case.start
+            title = (f"paper stage 2 (single-track truth), {case.name}: {maneuver}\n"
+                     f"Q={case.Q}, R={case.R}, {case.noise} noise, models from x = {start} m")
+            plot_weights(times, weights, [m.name for m in models(study, case)], title,
+                         out / f"weights_{case.name}_{maneuver}.png",
+                         marks={"detected (run 0)": rows["detection_s"].iloc[0]})
+    runs = pd.concat(tables, ignore_index=True)
+    summary = summarize(runs)
+    write_csv(runs, out / "detection_times.csv")
+    write_csv(summary, out / "summary.csv")
+    plot_summary(summary, out / "summary.png",
+                 f"paper stage 2: {seeds} runs per cell, threshold {study.threshold}")
+    return summary
