@@ -18,9 +18,10 @@ DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "scenarios/cut_in_avoidable
 
 
 def _studies() -> dict:
-    from behavior_id.studies import paper_stage1, paper_stage2
+    from behavior_id.studies import asymmetry, paper_stage1, paper_stage2
 
-    return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2}
+    return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
+            "asymmetry": asymmetry}
 
 
 def _load(path: str | Path) -> tuple[object, object]:

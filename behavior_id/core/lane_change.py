@@ -7,10 +7,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from behavior_id.core.argument_checks import real_number
-from behavior_id.core.motion_model import SINUSOID, SINUSOID_PRINTED, MotionModel
+from behavior_id.core.motion_model import (
+    SINUSOID,
+    SINUSOID_PRINTED,
+    SINUSOID_PRINTED_UNSHIFTED,
+    MotionModel,
+)
 
 DIRECTIONS = ("left", "right")
-JACOBIANS = ("exact", "printed")
+JACOBIANS = ("exact", "printed", "printed_unshifted")
 
 
 @dataclass(frozen=True)
@@ -28,7 +33,8 @@ class SinusoidalLaneChange(MotionModel):
         lane_width: Lateral displacement of the maneuver, w [m], >= 0.
         length: Longitudinal length of the maneuver, L [m], > 0.
         start: Longitudinal position at which the maneuver begins [m].
-        jacobian_form: ``"exact"`` derivative, or the paper's ``"printed"`` entries (eqs 12-13).
+        jacobian_form: ``"exact"`` derivative, the paper's ``"printed"`` entries (eqs 12-13),
+            or ``"printed_unshifted"``: the right model's printed entries for both directions.
     """
 
     direction: str
@@ -58,7 +64,8 @@ class SinusoidalLaneChange(MotionModel):
     @property
     def params(self) -> np.ndarray:
         """Packed parameters ``(mode, A, L, start, 0, 0, 0)`` with signed amplitude ``A = +-w``."""
-        mode = SINUSOID if self.jacobian_form == "exact" else SINUSOID_PRINTED
+        mode = {"exact": SINUSOID, "printed": SINUSOID_PRINTED,
+                "printed_unshifted": SINUSOID_PRINTED_UNSHIFTED}[self.jacobian_form]
         amplitude = self.lane_width if self.direction == "left" else -self.lane_width
         return np.array([mode, float(amplitude), float(self.length), float(self.start),
                          0.0, 0.0, 0.0])

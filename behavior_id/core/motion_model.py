@@ -41,7 +41,10 @@ differs between the estimator's models. ``SINUSOID`` uses the exact derivative
 
 ``SINUSOID_PRINTED`` keeps the paper's printed entries (eqs 12-13), evaluated at ``x_k``:
 ``a = (A/2)(pi/L)^2 vx_k cos(pi (x_k - start)/L)`` and ``b = A pi/(2L) cos(pi (x_k - start)/L)``;
-that ``b`` is not the derivative. It exists for the left/right asymmetry study.
+that ``b`` is not the derivative. It exists for the left/right asymmetry study, as does
+``SINUSOID_PRINTED_UNSHIFTED``: the printed entries of the right model (``A = -w``) for both
+lane changes, as if the left model's phase shift by pi reached its motion equation but not its
+Jacobian.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ CARRY = 0.0
 SINUSOID = 1.0
 SINUSOID_PRINTED = 2.0
 LANE_TARGET = 3.0
+SINUSOID_PRINTED_UNSHIFTED = 4.0
 
 #: Length of the packed parameter vector
 #: ``(mode, amplitude, length, start, stiffness, damping, acceleration)``.
@@ -115,6 +119,8 @@ def lateral_row(mode: float, amplitude: float, length: float, start: float, stif
         b = 0.5 * amplitude * k * (math.sin(theta) + k * vx * dt * math.cos(theta))
     else:  # the paper's printed entries, eqs (12)-(13), at x_k
         phase = math.cos(k * (x - start))
+        if mode == SINUSOID_PRINTED_UNSHIFTED:  # the right model's entries for both
+            amplitude = -abs(amplitude)
         a = 0.5 * amplitude * k * k * vx * phase
         b = 0.5 * amplitude * k * phase
     return a, b, 0.0, 0.0

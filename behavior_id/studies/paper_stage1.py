@@ -88,6 +88,9 @@ class Stage1Study:
         weight_floor: Bank weight floor (0: classic MMAE).
         jacobian_form: ``"exact"`` or the paper's ``"printed"`` Jacobian.
         figure_cases: Cases that get a weights-against-time PNG per maneuver.
+        mirrored_draws: Whether the right lane change sees the left one's draws mirrored (y and
+            vy negated), so the two are exact mirror images; otherwise every maneuver sees the
+            same draws.
     """
 
     study: str
@@ -104,6 +107,7 @@ class Stage1Study:
     weight_floor: float = 0.0
     jacobian_form: str = "exact"
     figure_cases: tuple[str, ...] = ("baseline",)
+    mirrored_draws: bool = False
 
     def __post_init__(self) -> None:
         if self.study != "paper_stage1":
@@ -163,6 +167,9 @@ def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
     draws = [np.random.default_rng(seed) for seed in range(seeds)]
     measurement_eps = np.stack([rng.standard_normal((steps, 2)) for rng in draws])
     process_eps = np.stack([rng.standard_normal((steps, 4)) for rng in draws])
+    if study.mirrored_draws and maneuver == "right":  # the left run's draws, mirrored
+        measurement_eps[..., 1] *= -1.0
+        process_eps[..., 2:] *= -1.0
     process = process_eps @ np.linalg.cholesky(Q).T if case.truth_process_noise else None
     x0 = np.broadcast_to(np.asarray(study.x0), (seeds, 4))
     truth = simulate(bank_models[truth_index].params, x0, steps, dt, process)
