@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv
+from behavior_id.atomic_io import write_csv, write_text
 from behavior_id.config_loading import build_from_file
 from behavior_id.core import single_track
 from behavior_id.core.detection import DEFAULT_THRESHOLD
@@ -176,11 +176,32 @@ def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int
     return times, weights, rows.assign(case=case.name, maneuver=maneuver)[RUN_COLUMNS]
 
 
+def markdown(study: Stage2Study, summary: pd.DataFrame) -> str:
+    """The case table: per maneuver, the share identified and the median detection time."""
+    maneuvers = list(study.maneuvers)
+    lines = ["| case | Q | R | noise | models from | "
+             + " | ".join(f"{m}: identified %, median s" for m in maneuvers) + " |",
+             "|---|---|---|---|---|" + "---|" * len(maneuvers)]
+    by = summary.set_index(["case", "maneuver"])
+    for case in study.cases:
+        start = study.start if case.start is None else case.start
+        cells = []
+        for m in maneuvers:
+            row = by.loc[(case.name, m)]
+            median = "-" if np.isnan(row["median_s"]) else f"{row['median_s']:.1f}"
+            cells.append(f"{row['identified_pct']:.0f}, {median}")
+        q = case.Q if isinstance(case.Q, float | int) else "diag" + str(tuple(case.Q))
+        lines.append(f"| {case.name} | {q} | {case.R} | {case.noise} | {start:g} m | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def run(study: Stage2Study, out_dir: str | Path, *, seeds: int | None = None,
         progress: bool = True) -> pd.DataFrame:
     """Run the case table and write its tables and figures into ``out_dir``.
 
-    Writes ``detection_times.csv``, ``summary.csv`` (the stage 1 columns), ``summary.png`` and,
+    Writes ``detection_times.csv``, ``summary.csv`` (the stage 1 columns) and ``summary.md``,
+    ``summary.png`` and,
     for each of ``figure_cases``, ``weights_<case>_<maneuver>.png``.
     """
     out = Path(out_dir)
@@ -201,6 +222,7 @@ def run(study: Stage2Study, out_dir: str | Path, *, seeds: int | None = None,
     summary = summarize(runs)
     write_csv(runs, out / "detection_times.csv")
     write_csv(summary, out / "summary.csv")
+    write_text(markdown(study, summary), out / "summary.md")
     plot_summary(summary, out / "summary.png",
                  f"paper stage 2: {seeds} runs per cell, threshold {study.threshold}")
     return summary
