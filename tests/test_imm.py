@@ -1,0 +1,97 @@
+"""The batched IMM against filterpy's IMMEstimator, and its identities."""
+
+from __future__ import annotations
+
+import helpers
+import numpy as np
+import pytest
+from filterpy.kalman import IMMEstimator, KalmanFilter
+
+from behavior_id.core.imm import IMMBank, mix, transition_matrix
+from behavior_id.core.maneuver_bank import maneuver_models
+from behavior_id.core.mmae_bank import MMAEBank
+
+DT = 0.1
+H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+
+
+class ModelFilter(KalmanFilter):
+    """filterpy's KalmanFilter with its predict replaced by a motion model's EKF predict."""
+
+    def __init__(self, model, x, P, Q, R):
+        super().__init__(dim_x=4, dim_z=2)
+        self.model = model
+        self.x, self.P, self.Q, self.R, self.H = x.copy(), P.copy(), Q.copy(), R.copy(), H
+
+    def predict(self, u=None, B=None, F=None, Q=None):
+        self.F = self.model.jacobian(self.x, DT)
+        self.x = self.model.transition(self.x, DT)
+        self.P = self.F @ self.P @ self.F.T + self.Q  # filterpy: P = FPF' + Q
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_imm_matches_filterpy_imm_estimator(seed):
+    rng = np.random.default_rng(seed)
+    models = maneuver_models(3.7, 60.0)
+    Q, R = 0.01 * np.eye(4), 0.0025 * np.eye(2)
+    x0 = np.array([0.0, 10.0, 0.0, 0.0]) + rng.normal(0, 0.1, 4)
+    P0 = helpers.random_spd(rng, 4, 1.0)
+    pi = transition_matrix(3, 0.97) + np.diag([0.0, 0.01, -0.01]) @ np.ones((3, 3)) / 3
+    pi /= pi.sum(axis=1, keepdims=True)
+    filters = [ModelFilter(m, x0, P0, Q, R) for m in models]
+    ref = IMMEstimator(filters, np.full(3, 1 / 3), pi)
+    bank = IMMBank(models, DT, Q, R, x0, P0, transition=pi)
+    truth = np.array([0.0, 10.0, 0.0, 0.0])
+    for k in range(60):
+        truth = models[2].transition(truth, DT)
+        z = truth[[0, 2]] + rng.normal(0, 0.05, 2)
+        ref.predict()
+        ref.update(z)
+        bank.step(z[None])
+        np.testing.assert_allclose(bank.weights[0], ref.mu, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(bank.x[0], ref.x, rtol=1e-9, atol=1e-9)
+        for j, f in enumerate(filters):
+            np.testing.assert_allclose(bank.model_x[0, j], f.x, rtol=1e-9, atol=1e-9)
+
+
+def test_identity_transition_is_classic_mmae():
+    rng = np.random.default_rng(7)
+    models = maneuver_models(3.7, 60.0)
+    imm = IMMBank(models, DT, 0.01 * np.eye(4), 0.0025 * np.eye(2), [0, 10, 0, 0], np.eye(4),
+                  transition=np.eye(3), n_tracks=5)
+    mmae = MMAEBank(models, DT, 0.01 * np.eye(4), 0.0025 * np.eye(2), [0, 10, 0, 0], np.eye(4),
+                    n_tracks=5)
+    for k in range(40):
+        z = rng.normal(0, 0.05, (5, 2)) + [1.0 * (k + 1), 0.0]
+        imm.step(z)
+        mmae.step(z)
+    np.testing.assert_allclose(imm.weights, mmae.weights, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(imm.model_x, mmae.model_x, rtol=1e-12, atol=1e-12)
+
+
+def test_mixing_by_hand():
+    rng = np.random.default_rng(3)
+    mu = np.array([[0.7, 0.2, 0.1]])
+    x = rng.normal(0, 1, (1, 3, 4))
+    P = np.stack([helpers.random_spd(rng, 4, 1.0) for _ in range(3)])[None]
+    pi = transition_matrix(3, 0.9)
+    x0, P0, c = mix(mu, x, P, pi)
+    for j in range(3):
+        cj = sum(pi[i, j] * mu[0, i] for i in range(3))
+        w = [pi[i, j] * mu[0, i] / cj for i in range(3)]
+        xj = sum(w[i] * x[0, i] for i in range(3))
+        Pj = sum(w[i] * (P[0, i] + np.outer(x[0, i] - xj, x[0, i] - xj)) for i in range(3))
+        assert c[0, j] == pytest.approx(cj, rel=1e-14)
+        np.testing.assert_allclose(x0[0, j], xj, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(P0[0, j], Pj, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize(("pi", "match"), [
+    (np.full((3, 3), 0.5), "transition must be a stochastic matrix"),
+    (np.eye(2), "transition must have shape"),
+])
+def test_bad_transition(pi, match):
+    with pytest.raises(ValueError, match=match):
+        IMMBank(maneuver_models(3.7, 60.0), DT, np.eye(4), np.eye(2), np.zeros(4), np.eye(4),
+                transition=pi)
