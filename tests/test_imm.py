@@ -43,7 +43,7 @@ def test_imm_matches_filterpy_imm_estimator(seed):
     ref = IMMEstimator(filters, np.full(3, 1 / 3), pi)
     bank = IMMBank(models, DT, Q, R, x0, P0, transition=pi)
     truth = np.array([0.0, 10.0, 0.0, 0.0])
-    for k in range(60):
+    for _ in range(60):
         truth = models[2].transition(truth, DT)
         z = truth[[0, 2]] + rng.normal(0, 0.05, 2)
         ref.predict()
@@ -63,7 +63,7 @@ def test_identity_transition_is_classic_mmae():
     mmae = MMAEBank(models, DT, 0.01 * np.eye(4), 0.0025 * np.eye(2), [0, 10, 0, 0], np.eye(4),
                     n_tracks=5)
     for k in range(40):
-        z = rng.normal(0, 0.05, (5, 2)) + [1.0 * (k + 1), 0.0]
+        z = rng.normal(0, 0.05, (5, 2)) + np.array([1.0 * (k + 1), 0.0])
         imm.step(z)
         mmae.step(z)
     np.testing.assert_allclose(imm.weights, mmae.weights, rtol=1e-12, atol=1e-15)
