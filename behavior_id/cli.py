@@ -18,10 +18,10 @@ DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "scenarios/cut_in_avoidable
 
 
 def _studies() -> dict:
-    from behavior_id.studies import asymmetry, paper_stage1, paper_stage2
+    from behavior_id.studies import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2
 
     return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
-            "asymmetry": asymmetry}
+            "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm}
 
 
 def _load(path: str | Path) -> tuple[object, object]:

@@ -95,3 +95,20 @@ def test_bad_transition(pi, match):
     with pytest.raises(ValueError, match=match):
         IMMBank(maneuver_models(3.7, 60.0), DT, np.eye(4), np.eye(2), np.zeros(4), np.eye(4),
                 transition=pi)
+
+
+def test_comparison_study_runs_every_estimator_on_the_same_cells(tmp_path):
+    from pathlib import Path
+
+    from behavior_id.config_loading import load_toml
+    from behavior_id.studies import mmae_vs_imm
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "mmae_vs_imm.toml"
+    study = mmae_vs_imm.load(path, load_toml(path))
+    table = mmae_vs_imm.run(study, tmp_path, seeds=2, progress=False)
+    assert list(table.columns) == mmae_vs_imm.COLUMNS
+    cells = len(study.stage1_cases) + len(study.stage2_cases)
+    assert len(table) == cells * 3 * len(mmae_vs_imm.ESTIMATORS)
+    # the same measurements: every estimator's RMSE is of the same order
+    by_cell = table.groupby(["stage", "case", "maneuver"])["position_rmse_m"]
+    assert (by_cell.max() / by_cell.min()).max() < 2.0

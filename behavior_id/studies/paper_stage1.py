@@ -12,6 +12,7 @@ cells, not from the draws.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +30,8 @@ from behavior_id.core.synthetic_truth import measure, simulate
 from behavior_id.study_figures import plot_summary, plot_weights
 
 MANEUVERS = ("straight", "left", "right")
+#: Builds an estimator (an MMAEBank or a subclass) from ``(models, dt, Q, R, x0, P0)``.
+BankFactory = Callable[..., MMAEBank]
 SUMMARY_COLUMNS = ["case", "maneuver", "runs", "identified_pct", "median_s", "p10_s", "p90_s",
                    "first_argmax_median_s", "majority_median_s"]
 #: The threshold of the ``majority`` columns: the true weight holds a lasting majority.
@@ -149,9 +152,15 @@ def models(study: Stage1Study) -> list:
     return maneuver_models(study.lane_width, study.length, study.jacobian_form)
 
 
-def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
+def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int,
+             make_bank: BankFactory | None = None
              ) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """Run every seed of one (case, maneuver) cell as one batched bank.
+
+    Args:
+        study, case, maneuver, seeds: The cell.
+        make_bank: Builds the estimator from ``(models, dt, Q, R, x0, P0)``; default the
+            study's MMAE bank.
 
     Returns:
         The sample times ``(T,)``, weight histories ``(seeds, T, 3)`` and one table row per run.
@@ -182,10 +191,10 @@ def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int
     else:
         over = truth[:, :, 0] - study.x0[0] > study.length
         end = np.where(over.any(axis=1), times[np.argmax(over, axis=1)], times[-1])
-    weights, rows = identify(MMAEBank(bank_models, dt, Q, R, x0, P0,
-                                      weight_floor=study.weight_floor),
-                             z, times, truth_index, end, study.threshold)
-    return times, weights, rows.assign(case=case.name, maneuver=maneuver)[RUN_COLUMNS]
+    make = make_bank or (lambda *args: MMAEBank(*args, weight_floor=study.weight_floor))
+    weights, rows = identify(make(bank_models, dt, Q, R, x0, P0), z, times, truth_index, end,
+                             study.threshold, truth)
+    return times, weights, rows.assign(case=case.name, maneuver=maneuver)
 
 
 RUN_COLUMNS = ["case", "maneuver", "seed", "detected", "detection_s", "first_argmax_s",
@@ -193,21 +202,26 @@ RUN_COLUMNS = ["case", "maneuver", "seed", "detected", "detection_s", "first_arg
 
 
 def identify(bank: MMAEBank, z: np.ndarray, times: np.ndarray, truth_index: int,
-             end: np.ndarray, threshold: float) -> tuple[np.ndarray, pd.DataFrame]:
+             end: np.ndarray, threshold: float, truth: np.ndarray
+             ) -> tuple[np.ndarray, pd.DataFrame]:
     """Step a bank of ``n`` runs through measurements ``z (n, T, 2)`` and score each run.
 
     The maneuver starts at t = 0 and ends at ``end (n,)`` [s].
 
     Returns:
         Weight histories ``(n, T + 1, M)`` and one row per run: ``seed``, ``detected``,
-        ``detection_s``, ``first_argmax_s``, ``majority_s``, ``final_weight``.
+        ``detection_s``, ``first_argmax_s``, ``majority_s``, ``final_weight``, and
+        ``position_rmse_m``, the RMSE of the combined position estimate against ``truth``
+        ``(n, T + 1, 4)`` over the ``T`` steps.
     """
     n, steps = z.shape[:2]
     weights = np.empty((n, steps + 1, bank.n_models))
     weights[:, 0] = bank.weights
+    squared = np.zeros(n)
     for k in range(steps):
         bank.step(z[:, k])
         weights[:, k + 1] = bank.weights
+        squared += np.sum((bank.x[:, [0, 2]] - truth[:, k + 1, [0, 2]]) ** 2, axis=1)
     detected = detection_time(times, weights, truth_index, 0.0, end, threshold)
     first = first_argmax_time(times, weights, truth_index, 0.0, end)
     majority = detection_time(times, weights, truth_index, 0.0, end, MAJORITY)
@@ -215,6 +229,7 @@ def identify(bank: MMAEBank, z: np.ndarray, times: np.ndarray, truth_index: int,
         "seed": np.arange(n), "detected": np.isfinite(detected),
         "detection_s": np.round(detected, 9), "first_argmax_s": np.round(first, 9),
         "majority_s": np.round(majority, 9), "final_weight": weights[:, -1, truth_index],
+        "position_rmse_m": np.sqrt(squared / steps),
     })
     return weights, rows
 
@@ -269,7 +284,7 @@ def run(study: Stage1Study, out_dir: str | Path, *, seeds: int | None = None,
                          marks={"detected (run 0)": rows["detection_s"].iloc[0]})
     runs = pd.concat(tables, ignore_index=True)
     summary = summarize(runs)
-    write_csv(runs, out / "detection_times.csv")
+    write_csv(runs[RUN_COLUMNS], out / "detection_times.csv")
     write_csv(summary, out / "summary.csv")
     plot_summary(summary, out / "summary.png",
                  f"paper stage 1: {seeds} runs per cell, threshold {study.threshold}")

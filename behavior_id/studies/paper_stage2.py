@@ -28,7 +28,13 @@ from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.lane_change import JACOBIANS
 from behavior_id.core.maneuver_bank import diagonal, maneuver_models
 from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.studies.paper_stage1 import MANEUVERS, RUN_COLUMNS, identify, summarize
+from behavior_id.studies.paper_stage1 import (
+    MANEUVERS,
+    RUN_COLUMNS,
+    BankFactory,
+    identify,
+    summarize,
+)
 from behavior_id.study_figures import plot_summary, plot_weights
 
 NOISE_KINDS = ("white", "brownian")
@@ -147,9 +153,13 @@ def models(study: Stage2Study, case: Stage2Case) -> list:
     return maneuver_models(study.lane_width, study.length, study.jacobian_form, start=start)
 
 
-def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int
+def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int,
+             make_bank: BankFactory | None = None
              ) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """Every seed of one (case, maneuver) cell as one batched bank.
+
+    ``make_bank`` builds the estimator from ``(models, dt, Q, R, x0, P0)``; default the
+    study's MMAE bank.
 
     Returns:
         The sample times ``(T,)``, weight histories ``(seeds, T, 3)`` and one row per run.
@@ -170,10 +180,10 @@ def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int
     times = study.dt * np.arange(steps + 1)
     # a lane change ends with its steering input; straight driving with the run
     end = np.full(seeds, times[-1] if maneuver == "straight" else min(study.period, times[-1]))
-    weights, rows = identify(MMAEBank(bank_models, study.dt, Q, R, x0, P0,
-                                      weight_floor=study.weight_floor),
-                             z, times, truth_index, end, study.threshold)
-    return times, weights, rows.assign(case=case.name, maneuver=maneuver)[RUN_COLUMNS]
+    make = make_bank or (lambda *args: MMAEBank(*args, weight_floor=study.weight_floor))
+    weights, rows = identify(make(bank_models, study.dt, Q, R, x0, P0), z, times, truth_index,
+                             end, study.threshold, np.broadcast_to(truth, (seeds, *truth.shape)))
+    return times, weights, rows.assign(case=case.name, maneuver=maneuver)
 
 
 def markdown(study: Stage2Study, summary: pd.DataFrame) -> str:
@@ -220,7 +230,7 @@ def run(study: Stage2Study, out_dir: str | Path, *, seeds: int | None = None,
                          marks={"detected (run 0)": rows["detection_s"].iloc[0]})
     runs = pd.concat(tables, ignore_index=True)
     summary = summarize(runs)
-    write_csv(runs, out / "detection_times.csv")
+    write_csv(runs[RUN_COLUMNS], out / "detection_times.csv")
     write_csv(summary, out / "summary.csv")
     write_text(markdown(study, summary), out / "summary.md")
     plot_summary(summary, out / "summary.png",
