@@ -12,7 +12,9 @@ from pathlib import Path
 
 from behavior_id.config_loading import ConfigError, load_toml
 
-DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "scenarios/cut_in_avoidable.toml",
+DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "experiments/paper_stage2.toml",
+                    "experiments/asymmetry.toml", "experiments/mmae_vs_imm.toml",
+                    "scenarios/cut_in_avoidable.toml",
                     "scenarios/cut_in_inevitable.toml", "scenarios/broken_down.toml",
                     "scenarios/parked_shoulder.toml", "scenarios/oncoming.toml")
 
