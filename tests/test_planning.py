@@ -42,6 +42,22 @@ def test_plan_tables_do_not_depend_on_the_number_of_workers(tmp_path):
     assert (tmp_path / "one" / "plan.png").stat().st_size > 0
 
 
+def test_a_restarted_plan_skips_its_finished_episodes(tmp_path, monkeypatch):
+    scenario = short("cut_in_avoidable", 1.0)
+    planning.run(scenario, tmp_path, 2, policies=["idle", "random"], progress=False)
+    first = (tmp_path / "plan_episodes.csv").read_bytes()
+    cells = sorted((tmp_path / ".plan_cells").glob("*.json"))
+    assert len(cells) == 4
+    cells[0].unlink()  # as if killed before this episode finished
+    calls = []
+    original = planning.run_episode
+    monkeypatch.setattr(planning, "run_episode", lambda cell: calls.append(cell) or
+                        original(cell))
+    planning.run(scenario, tmp_path, 2, policies=["idle", "random"], progress=False)
+    assert len(calls) == 1
+    assert (tmp_path / "plan_episodes.csv").read_bytes() == first
+
+
 def test_summary_statistics_against_closed_forms():
     crashed = {"mmae": [False] * 18 + [True] * 2, "idle": [False] * 10 + [True] * 10}
     rows = [{"policy": p, "seed": i, "crashed": c, "mean_speed_mps": 20.0 + i % 3,

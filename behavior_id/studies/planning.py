@@ -14,7 +14,8 @@ Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` bu
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
 Episodes run in parallel on a local process pool; the tables do not depend on the number of
-workers.
+workers. Each finished episode is kept in ``<out>/.plan_cells/`` (keyed by a hash of everything
+that determines it), so a run that is killed and restarted skips its finished episodes.
 
 The summary gives, per policy, the crash rate with its Wilson 95 % interval, the mean speed
 and lane changes per episode with Student-t 95 % intervals, and one-sided Fisher exact tests
@@ -24,6 +25,8 @@ of the MMAE planner crashing less than each other policy.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -179,6 +182,38 @@ def plot(summary: pd.DataFrame, path: Path, title: str) -> Path:
     return out
 
 
+class _InProcess:
+    """``map`` in this process, with the executor's context-manager protocol."""
+
+    def __enter__(self) -> _InProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    @staticmethod
+    def map(function, items):
+        return map(function, items)
+
+
+def _cell_path(out: Path, cell: PlanCell) -> Path:
+    """Where one finished episode is kept: keyed by everything that determines it."""
+    key = hashlib.sha256(repr((cell.scenario, cell.setting, cell.noise, cell.shape,
+                               cell.policy, cell.seed)).encode()).hexdigest()[:16]
+    return out / ".plan_cells" / f"{cell.policy}_{cell.seed}_{key}.json"
+
+
+def _cached(out: Path, cell: PlanCell) -> dict[str, object] | None:
+    path = _cell_path(out, cell)
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _cache(out: Path, cell: PlanCell, row: dict[str, object]) -> None:
+    path = _cell_path(out, cell)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text(json.dumps(row, sort_keys=True), path)
+
+
 def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int = 1,
         policies: Sequence[str] = POLICIES, setting: str | None = None,
         noise: str | None = None, progress: bool = True) -> pd.DataFrame:
@@ -214,18 +249,14 @@ def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int 
     shape = shapes(scenario, out, progress)[names[s]]
     cells = [PlanCell(scenario, s, k, shape, policy, seed) for policy in policies
              for seed in range(episodes)]
-    bar = tqdm(total=len(cells), desc=f"{scenario.scenario} plan", unit="episode",
-               disable=not progress)
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            rows = []
-            for row in pool.map(run_episode, cells, chunksize=1):
-                rows.append(row)
-                bar.update()
-    else:
-        rows = []
-        for cell in cells:
-            rows.append(run_episode(cell))
+    rows = [_cached(out, cell) for cell in cells]
+    todo = [i for i, row in enumerate(rows) if row is None]
+    bar = tqdm(total=len(cells), initial=len(cells) - len(todo),
+               desc=f"{scenario.scenario} plan", unit="episode", disable=not progress)
+    with ProcessPoolExecutor(workers) if workers > 1 else _InProcess() as pool:
+        for i, row in zip(todo, pool.map(run_episode, [cells[i] for i in todo]), strict=True):
+            rows[i] = row
+            _cache(out, cells[i], row)  # a killed run keeps its finished episodes
             bar.update()
     bar.close()
     table = pd.DataFrame(rows, columns=EPISODE_COLUMNS).assign(
