@@ -14,8 +14,9 @@ Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` bu
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
 Episodes run in parallel on a local process pool; the tables do not depend on the number of
-workers. Each finished episode is kept in ``<out>/.plan_cells/`` (keyed by a hash of everything
-that determines it), so a run that is killed and restarted skips its finished episodes.
+workers. Each finished episode is kept in ``<out>/.plan_cells/``, keyed by a hash of everything
+that determines it (the scenario, the cell and the package's source code), so a run that is
+killed and restarted skips its finished episodes, and a code change starts afresh.
 
 The summary gives, per policy, the crash rate with its Wilson 95 % interval, the mean speed
 and lane changes per episode with Student-t 95 % intervals, and one-sided Fisher exact tests
@@ -25,6 +26,7 @@ of the MMAE planner crashing less than each other policy.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from collections.abc import Sequence
@@ -196,10 +198,19 @@ class _InProcess:
         return map(function, items)
 
 
+@functools.lru_cache(maxsize=1)
+def _code_version() -> str:
+    """A hash of the package's sources: a kept episode is reused only by the same code."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def _cell_path(out: Path, cell: PlanCell) -> Path:
     """Where one finished episode is kept: keyed by everything that determines it."""
-    key = hashlib.sha256(repr((cell.scenario, cell.setting, cell.noise, cell.shape,
-                               cell.policy, cell.seed)).encode()).hexdigest()[:16]
+    key = hashlib.sha256(repr((_code_version(), cell.scenario, cell.setting, cell.noise,
+                               cell.shape, cell.policy, cell.seed)).encode()).hexdigest()[:16]
     return out / ".plan_cells" / f"{cell.policy}_{cell.seed}_{key}.json"
 
 
