@@ -3,7 +3,9 @@
 One vehicle-step is one track advanced by all M filters (predict and update), the weight update
 and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
 on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
-timed as the best of several repeats.
+timed as the best of several repeats. The batched IMM (:mod:`behavior_id.core.imm`, its mixing
+in numpy before the same kernels) is timed in the same run, so MMAE's cost against IMM's is a
+ratio too.
 
 The filterpy loop costs the same per track whatever n is (its filters are independent Python
 objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks.
@@ -20,6 +22,7 @@ import pandas as pd
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
 from behavior_id.atomic_io import write_csv
+from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.kalman import predict_kernel, update_kernel
 from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.maneuver_bank import maneuver_models
@@ -34,6 +37,7 @@ R = 2.5e-3 * np.eye(2)
 X0 = np.array([0.0, 10.0, 0.0, 0.0])
 P0 = 1e-2 * np.eye(4)
 REPEATS = 3
+IMM_STAY = 0.99
 
 
 def _lane_change_predict(x: np.ndarray, amplitude: float, length: float
@@ -88,17 +92,26 @@ def _best_of(fn: Callable[[], None]) -> float:
     return best
 
 
-def time_bank(n: int, steps: int) -> float:
+def _mmae(n: int) -> MMAEBank:
+    return MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+
+
+def _imm(n: int) -> MMAEBank:
+    return IMMBank(MODELS, DT, Q, R, X0, P0, n_tracks=n,
+                   transition=transition_matrix(len(MODELS), IMM_STAY))
+
+
+def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:
     """Seconds for ``steps`` bank steps of ``n`` tracks, reading the combined x and P each step."""
     z = _measurements(n, steps)
 
     def run() -> None:
-        bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+        bank = make(n)
         for k in range(steps):
             bank.step(z[:, k])
             bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
 
-    MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=1).step(z[:1, 0])  # compile outside the timing
+    make(1).step(z[:1, 0])  # compile outside the timing
     return _best_of(run)
 
 
@@ -163,11 +176,13 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         ours = n * steps / time_bank(n, steps)
         timed = min(n, filterpy_tracks)
         reference = timed * steps / time_filterpy(timed, steps)
+        imm = n * steps / time_bank(n, steps, _imm)
         rows.append({"n_tracks": n, "models": len(MODELS), "steps": steps,
                      "bank_vehicle_steps_per_s": ours,
                      "filterpy_vehicle_steps_per_s": reference,
                      "filterpy_tracks_timed": timed, "speedup": ours / reference,
-                     **phase_shares(n, steps)})
+                     **phase_shares(n, steps), "imm_vehicle_steps_per_s": imm,
+                     "mmae_over_imm": ours / imm})
     table = pd.DataFrame(rows)
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
     return table

@@ -15,6 +15,8 @@ def test_benchmark_writes_both_tables(tmp_path):
     assert (bank["bank_vehicle_steps_per_s"] > 0).all()
     np.testing.assert_allclose(bank["speedup"], bank["bank_vehicle_steps_per_s"]
                                / bank["filterpy_vehicle_steps_per_s"], rtol=1e-3)
+    np.testing.assert_allclose(bank["mmae_over_imm"], bank["bank_vehicle_steps_per_s"]
+                               / bank["imm_vehicle_steps_per_s"], rtol=1e-3)
     observer = pd.read_csv(tmp_path / "observer_overhead.csv")
     assert list(observer["vehicles"]) == [10]
     assert (observer[["bare_ms_per_step", "observed_ms_per_step", "with_risk_ms_per_step"]]

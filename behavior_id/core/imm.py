@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from behavior_id.core import argument_checks as check
 from behavior_id.core.mmae_bank import BankState, MMAEBank
@@ -33,6 +34,40 @@ def transition_matrix(n_models: int, stay: float) -> np.ndarray:
         raise ValueError(f"stay must be in (0, 1] and n_models >= 1; got {stay!r}, {n_models!r}")
     off = (1.0 - stay) / max(n_models - 1, 1)
     return np.full((n_models, n_models), off) + (stay - off) * np.eye(n_models)
+
+
+@njit(cache=True)
+def mix_kernel(mu, x, P, transition, x_out, P_out, c_out):
+    """:func:`mix` for ``n`` tracks: ``mu (n, M)``, ``x (n, M, 4)``, ``P (n, M, 4, 4)``."""
+    n, m = mu.shape
+    for t in range(n):
+        for j in range(m):
+            c = 0.0
+            for i in range(m):
+                c += transition[i, j] * mu[t, i]  # c_j = sum_i Pi_ij mu_i
+            c_out[t, j] = c
+            for k in range(4):
+                x_out[t, j, k] = 0.0
+                for col in range(4):
+                    P_out[t, j, k, col] = 0.0
+            for i in range(m):
+                # mu_i|j = Pi_ij mu_i / c_j; a mode no probability reaches keeps its filter
+                w = transition[i, j] * mu[t, i] / c if c > 0.0 else (1.0 if i == j else 0.0)
+                for k in range(4):
+                    x_out[t, j, k] += w * x[t, i, k]  # x0_j = sum_i mu_i|j x_i
+            for i in range(m):
+                w = transition[i, j] * mu[t, i] / c if c > 0.0 else (1.0 if i == j else 0.0)
+                if w == 0.0:
+                    continue
+                for k in range(4):
+                    dk = x[t, i, k] - x_out[t, j, k]
+                    for col in range(k, 4):
+                        # P0_j = sum_i mu_i|j (P_i + (x_i - x0_j)(x_i - x0_j)')
+                        P_out[t, j, k, col] += w * (P[t, i, k, col]
+                                                    + dk * (x[t, i, col] - x_out[t, j, col]))
+            for k in range(4):
+                for col in range(k):
+                    P_out[t, j, k, col] = P_out[t, j, col, k]
 
 
 def mix(mu: np.ndarray, x: np.ndarray, P: np.ndarray, transition: np.ndarray
@@ -49,16 +84,12 @@ def mix(mu: np.ndarray, x: np.ndarray, P: np.ndarray, transition: np.ndarray
         Mixed means ``(n, M, 4)``, mixed covariances ``(n, M, 4, 4)`` and the predicted mode
         probabilities ``c (n, M)``.
     """
-    c = mu @ transition  # c_j = sum_i Pi_ij mu_i
-    reached = c > 0.0
-    omega = mu[:, :, None] * transition[None] / np.where(reached, c, 1.0)[:, None, :]
-    # a mode no probability reaches keeps its own filter (mu_j|j = 1)
-    omega = np.where(reached[:, None, :], omega, np.eye(len(transition))[None])  # mu_i|j
-    x0 = np.einsum("nij,nik->njk", omega, x)  # x0_j = sum_i mu_i|j x_i
-    d = x[:, :, None, :] - x0[:, None, :, :]  # x_i - x0_j: (n, i, j, 4)
-    # P0_j = sum_i mu_i|j (P_i + d d')
-    P0 = np.einsum("nij,nikl->njkl", omega, P) + np.einsum("nij,nijk,nijl->njkl", omega, d, d)
-    return x0, 0.5 * (P0 + np.swapaxes(P0, -1, -2)), c
+    mu = np.ascontiguousarray(mu, dtype=np.float64)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    x0, P0, c = np.empty(x.shape), np.empty(P.shape), np.empty(mu.shape)
+    mix_kernel(mu, x, P, np.ascontiguousarray(transition, dtype=np.float64), x0, P0, c)
+    return x0, P0, c
 
 
 class IMMBank(MMAEBank):
@@ -92,6 +123,5 @@ class IMMBank(MMAEBank):
             s = self.state
             x0, P0, c = mix(np.exp(s.log_w), s.x, s.P, self.transition)
             with np.errstate(divide="ignore"):  # a mode that cannot be reached: weight 0
-                self.state = BankState(x=np.ascontiguousarray(x0), P=np.ascontiguousarray(P0),
-                                       log_w=np.log(c))
+                self.state = BankState(x=x0, P=P0, log_w=np.log(c))
         super().step(z)
