@@ -88,6 +88,8 @@ def test_the_noise_level_does_not_change_the_traffic():
     ({"config": {"lanes_cont": 3}}, "unknown highway-env key 'lanes_cont'"),
     ({"noise_std": -0.1}, "white_std must be >= 0; got -0.1"),
     ({"env_id": "CartPole-v1"}, "'CartPole-v1' is not a registered highway-env environment"),
+    ({"config": {"action": {"type": "DiscreteMetaAction", "lateral": False}}},
+     "the risk map needs highway-env's DiscreteMetaAction with all of"),
 ])
 def test_bad_arguments_name_the_value(kwargs, match):
     from behavior_id.adapters.planner_env import BehaviorEnv

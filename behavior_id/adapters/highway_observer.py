@@ -108,6 +108,7 @@ class ManeuverObserver(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         if self.before_observing is not None:
             self.before_observing()  # e.g. place scripted vehicles before the first look
+            obs = self.env.unwrapped.observation_type.observe()  # highway-env's, with them
         road = self.env.unwrapped.road
         self._frame, self._ids = RoadFrame(road.network), VehicleIds()
         for vehicle in road.vehicles:

@@ -66,8 +66,8 @@ class BehaviorEnv(gym.Env):
         actors: Scripted vehicles placed at every reset and triggered as time goes on
             (:mod:`behavior_id.adapters.scripted_actors`; a scenario's ``[[actors]]``).
         duration: Episode length [s] after which a step is truncated; ``None`` leaves it to
-            highway-env (``highway-v0`` has its own ``duration``; ``merge-v0`` and
-            ``two-way-v0`` run until the ego crashes).
+            highway-env (``highway-v0`` has its own ``duration``; ``merge-v0`` ends when the
+            ego crashes or passes the end of the merge, ``two-way-v0`` when it crashes).
         k_nearest: Tracked vehicles in the observation.
         sensor_range: Sensor range around the ego [m].
         risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them.
@@ -111,6 +111,13 @@ class BehaviorEnv(gym.Env):
             noise = NoiseModel(white_std=noise_std)
         settings = {**(settings or {}), **({"offscreen_rendering": True} if render_mode else {})}
         inner = make_env(env_id, dict(config or {}), settings, render_mode=render_mode)
+        action_type = inner.unwrapped.action_type
+        offered = tuple(getattr(action_type, "actions", {}).values())
+        if offered != ACTIONS:
+            inner.close()
+            raise ValueError(f"the risk map needs highway-env's DiscreteMetaAction with all of "
+                             f"{ACTIONS}; config['action'] gives {type(action_type).__name__} "
+                             f"with {offered}")
         self.observer = ManeuverObserver(inner, noise=noise,
                                          sensor_range=sensor_range, shape=shape, bank=bank,
                                          risk=risk)
@@ -147,12 +154,12 @@ class BehaviorEnv(gym.Env):
               ) -> tuple[dict[str, Any], dict[str, Any]]:
         """Reset highway-env, the tracks and the noise generator (seeded from ``seed``)."""
         super().reset(seed=seed)
-        self.observer.before_observing = self._place_actors
+        self.observer.before_observing = self._place_actors if self.actors else None
         obs, info = self.observer.reset(seed=seed, options=options)
         return self._observation(obs), info
 
     def _place_actors(self) -> None:
-        self._scripted = place_actors(self.highway, self.actors) if self.actors else []
+        self._scripted = place_actors(self.highway, self.actors)
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Step highway-env with a meta-action, then observe, identify and assess."""
@@ -236,15 +243,19 @@ def finite_space(space: spaces.Space, observation_type: Any) -> spaces.Space:
     """highway-env's observation space with finite bounds, as gymnasium's checker asks.
 
     highway-env declares ``Box(-inf, inf)`` for its ``Kinematics`` observation even though it
-    normalises and clips the features to [-1, 1] by default; that is what we declare then.
+    normalises and clips the features to [-1, 1] by default; that is what we declare when every
+    observed feature is clipped or bounded by construction (presence, cos and sin features).
     Other infinite bounds become the dtype's largest finite value, which contains every finite
     observation.
     """
     if not isinstance(space, spaces.Box) or np.all(np.isfinite(space.low) & np.isfinite(
             space.high)):
         return space
-    if getattr(observation_type, "normalize", False) and getattr(observation_type, "clip",
-                                                                 False):
+    ranged = set(getattr(observation_type, "features_range", None) or ("x", "y", "vx", "vy"))
+    bounded = ranged | {"presence", "cos_h", "sin_h", "cos_d", "sin_d"}  # within [-1, 1]
+    features = set(getattr(observation_type, "features", ()) or ())
+    if (getattr(observation_type, "normalize", False) and getattr(observation_type, "clip", False)
+            and features and features <= bounded):
         return spaces.Box(-1.0, 1.0, space.shape, space.dtype)
     big = np.finfo(space.dtype).max
     return spaces.Box(np.clip(space.low, -big, big), np.clip(space.high, -big, big),

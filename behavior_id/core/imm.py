@@ -12,8 +12,10 @@ Each filter j then predicts and updates from ``(x0_j, P0_j)``, and the mode prob
 become ``mu_j = c_j L_j / sum_k c_k L_k`` with ``L_j`` the innovation likelihood. That is
 classic MMAE's weight update (eqs 1-3) with ``c`` as the prior, so :class:`IMMBank` is an
 :class:`~behavior_id.core.mmae_bank.MMAEBank` whose state is mixed before every step. With
-``Pi = I`` it is exactly classic MMAE. Because of the mixing, the filters of a track depend on
-each other at every cycle; in classic MMAE they run independently.
+``Pi = I`` it is classic MMAE, except that the mixing works on weights, not log-weights: a
+weight below ``exp(-745)`` becomes 0 and, with ``Pi = I``, stays there (classic MMAE keeps it).
+Because of the mixing, the filters of a track depend on each other at every cycle; in classic
+MMAE they run independently.
 """
 
 from __future__ import annotations

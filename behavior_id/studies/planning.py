@@ -31,6 +31,7 @@ import hashlib
 import json
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -200,10 +201,15 @@ class _InProcess:
 
 @functools.lru_cache(maxsize=1)
 def _code_version() -> str:
-    """A hash of the package's sources: a kept episode is reused only by the same code."""
+    """A hash of the package's sources and of its libraries' versions.
+
+    A kept episode is reused only by the same code on the same libraries.
+    """
     digest = hashlib.sha256()
     for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
         digest.update(path.read_bytes())
+    for package in ("highway-env", "gymnasium", "numpy", "scipy", "numba"):
+        digest.update(f"{package}={metadata.version(package)}".encode())
     return digest.hexdigest()
 
 

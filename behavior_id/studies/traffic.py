@@ -515,8 +515,8 @@ def shapes(scenario: Scenario, out_dir: Path, progress: bool) -> dict[str, LaneC
     table = pd.read_csv(path) if path.is_file() else None
     if (table is None or set(table["setting"]) != {s.name for s in scenario.lane_change}
             or not set(CALIBRATED) <= set(table.columns)):
-        table = calibrate(scenario, progress)
-        write_csv(table, path)
+        write_csv(calibrate(scenario, progress), path)
+        table = pd.read_csv(path)  # the written (rounded) values, as every later run reads them
     return {row.setting: bank.shape(LaneChangeShape(*(getattr(row, c) for c in CALIBRATED)))
             for row in table.itertuples()}
 
