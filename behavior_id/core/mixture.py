@@ -46,8 +46,19 @@ def log_weights_kernel(log_w, log_lik, floor, out):
         for j in range(m):
             total += math.exp(log_w[t, j] + log_lik[t, j] - top)
         lse = top + math.log(total)  # logsumexp
+        # When |top| is huge (an innovation of kilometres), top + log(total) rounds the log term
+        # away and the weights no longer sum to one; subtract in two steps then. Elsewhere the
+        # one-step form is kept, bit for bit.
+        check = 0.0
         for j in range(m):
-            post = log_w[t, j] + log_lik[t, j] - lse
+            check += math.exp(log_w[t, j] + log_lik[t, j] - lse)
+        stable = abs(check - 1.0) > 1e-12
+        log_total = math.log(total)
+        for j in range(m):
+            if stable:
+                post = (log_w[t, j] + log_lik[t, j] - top) - log_total
+            else:
+                post = log_w[t, j] + log_lik[t, j] - lse
             if floor > 0.0:  # log(floor + (1 - M floor) w) = logaddexp(log floor, shrink + log w)
                 b = shrink + post
                 hi = max(log_floor, b)
