@@ -66,9 +66,8 @@ def test_constant_velocity_prediction_closed_form_with_a_coarser_step(seed):
         np.testing.assert_allclose(pred.covs[0, 0, t], P, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_constant_velocity_baseline_propagates_the_combined_estimate(seed):
-    """Behaviors off: the bank's combined estimate (eqs (4)-(5)) at constant velocity."""
+def stepped_bank(seed: int) -> MMAEBank:
+    """Three lane-target tracks after four noisy measurements."""
     rng = np.random.default_rng(seed)
     models = lane_target_models(4.0, 0.3, 1.0)
     x0 = rng.normal(0, 1, (3, 4)) + np.array([0, 25, 0, 0])
@@ -76,6 +75,13 @@ def test_constant_velocity_baseline_propagates_the_combined_estimate(seed):
                     helpers.random_spd(rng, 4, 0.5), n_tracks=3)
     for k in range(4):
         bank.step(rng.normal(0, 0.3, (3, 2)) + np.array([2.5 * k, 0]))
+    return bank
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_constant_velocity_baseline_propagates_the_combined_estimate(seed):
+    """Behaviors off: the bank's combined estimate (eqs (4)-(5)) at constant velocity."""
+    bank = stepped_bank(seed)
     pred = predict_constant_velocity(bank, horizon=1.0, step=0.25, tracks=np.array([2, 0]))
     assert pred.means.shape == (2, 1, 4, 4)
     np.testing.assert_array_equal(pred.weights, np.ones((2, 1)))
@@ -90,13 +96,7 @@ def test_constant_velocity_baseline_propagates_the_combined_estimate(seed):
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_bank_prediction_and_mixture_moments_eqs_4_5(seed):
-    rng = np.random.default_rng(seed)
-    models = lane_target_models(4.0, 0.3, 1.0)
-    x0 = rng.normal(0, 1, (3, 4)) + np.array([0, 25, 0, 0])
-    bank = MMAEBank(models, DT, 1e-3 * np.eye(4), 0.01 * np.eye(2), x0,
-                    helpers.random_spd(rng, 4, 0.5), n_tracks=3)
-    for k in range(4):
-        bank.step(rng.normal(0, 0.3, (3, 2)) + np.array([2.5 * k, 0]))
+    bank = stepped_bank(seed)
     pred = predict_bank(bank, horizon=1.0)
     assert pred.means.shape == (3, 3, 10, 4) and pred.covs.shape == (3, 3, 10, 4, 4)
     for i, j in np.ndindex(3, 3):

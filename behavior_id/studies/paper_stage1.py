@@ -123,23 +123,32 @@ class Stage1Study:
             raise ValueError(f"lane_width must be >= 0; got {self.lane_width!r}")
         if len(self.x0) != 4:
             raise ValueError(f"x0 must have 4 entries (x, vx, y, vy); got {self.x0!r}")
-        if self.seeds < 1:
-            raise ValueError(f"seeds must be >= 1; got {self.seeds!r}")
-        if not 0 < self.threshold < 1:
-            raise ValueError(f"threshold must be in (0, 1); got {self.threshold!r}")
-        for maneuver in self.maneuvers:
-            if maneuver not in MANEUVERS:
-                raise ValueError(f"maneuvers: unknown maneuver {maneuver!r} "
-                                 f"(known: {', '.join(MANEUVERS)})")
-        if self.jacobian_form not in JACOBIANS:
-            raise ValueError(f"jacobian_form must be one of {JACOBIANS}; "
-                             f"got {self.jacobian_form!r}")
-        names = [case.name for case in self.cases]
-        if not names or len(set(names)) != len(names):
-            raise ValueError(f"cases must be non-empty with unique names; got {names!r}")
-        for name in self.figure_cases:
-            if name not in names:
-                raise ValueError(f"figure_cases: unknown case {name!r} (cases: {names})")
+        check_study(self)
+
+
+def check_study(study: object) -> None:
+    """Checks shared by the synthetic studies: seeds, threshold, maneuvers, Jacobian, cases.
+
+    Raises:
+        ValueError: Naming the first bad field and its value.
+    """
+    if study.seeds < 1:
+        raise ValueError(f"seeds must be >= 1; got {study.seeds!r}")
+    if not 0 < study.threshold < 1:
+        raise ValueError(f"threshold must be in (0, 1); got {study.threshold!r}")
+    for maneuver in study.maneuvers:
+        if maneuver not in MANEUVERS:
+            raise ValueError(f"maneuvers: unknown maneuver {maneuver!r} "
+                             f"(known: {', '.join(MANEUVERS)})")
+    if study.jacobian_form not in JACOBIANS:
+        raise ValueError(f"jacobian_form must be one of {JACOBIANS}; "
+                         f"got {study.jacobian_form!r}")
+    names = [case.name for case in study.cases]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"cases must be non-empty with unique names; got {names!r}")
+    for name in study.figure_cases:
+        if name not in names:
+            raise ValueError(f"figure_cases: unknown case {name!r} (cases: {names})")
 
 
 def load(path: str | Path, data: dict) -> Stage1Study:

@@ -25,13 +25,13 @@ from behavior_id.atomic_io import write_csv, write_text
 from behavior_id.config_loading import build_from_file
 from behavior_id.core import single_track
 from behavior_id.core.detection import DEFAULT_THRESHOLD
-from behavior_id.core.lane_change import JACOBIANS
 from behavior_id.core.maneuver_bank import diagonal, maneuver_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.studies.paper_stage1 import (
     MANEUVERS,
     RUN_COLUMNS,
     BankFactory,
+    check_study,
     identify,
     summarize,
 )
@@ -123,23 +123,7 @@ class Stage2Study:
                 raise ValueError(f"{name} must be > 0; got {value!r}")
         if not np.isfinite(self.start):
             raise ValueError(f"start must be finite; got {self.start!r}")
-        if self.seeds < 1:
-            raise ValueError(f"seeds must be >= 1; got {self.seeds!r}")
-        if not 0 < self.threshold < 1:
-            raise ValueError(f"threshold must be in (0, 1); got {self.threshold!r}")
-        for maneuver in self.maneuvers:
-            if maneuver not in MANEUVERS:
-                raise ValueError(f"maneuvers: unknown maneuver {maneuver!r} "
-                                 f"(known: {', '.join(MANEUVERS)})")
-        if self.jacobian_form not in JACOBIANS:
-            raise ValueError(f"jacobian_form must be one of {JACOBIANS}; "
-                             f"got {self.jacobian_form!r}")
-        names = [case.name for case in self.cases]
-        if not names or len(set(names)) != len(names):
-            raise ValueError(f"cases must be non-empty with unique names; got {names!r}")
-        for name in self.figure_cases:
-            if name not in names:
-                raise ValueError(f"figure_cases: unknown case {name!r} (cases: {names})")
+        check_study(self)
 
 
 def load(path: str | Path, data: dict) -> Stage2Study:
