@@ -12,7 +12,7 @@ import pandas as pd
 
 COLUMNS = ("setting", "noise", "bank", "events", "identified %", "before crossing %",
            "median latency s [p10, p90]", "within 0.5 s %", "within 1 s %",
-           "misclassified %", "false alarms / vehicle-min")
+           "misclassified %", "false alarms / vehicle-min", "position RMSE m")
 
 
 def _number(value: float, digits: int = 2) -> str:
@@ -41,7 +41,8 @@ def markdown(summary: pd.DataFrame, maneuver: str = "all") -> str:
                  _number(r["identified_pct"], 0), _number(r["before_crossing_pct"], 0), latency,
                  _number(r["within_0.5s_pct"], 0), _number(r["within_1s_pct"], 0),
                  _number(r["misclassified_pct"], 0),
-                 _number(r["false_alarms_per_vehicle_min"])]
+                 _number(r["false_alarms_per_vehicle_min"]),
+                 _number(r["position_rmse_m"], 3)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -14,6 +14,7 @@ from behavior_id.cli import main
 from behavior_id.config_loading import load_toml
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.maneuver_bank import VARIANTS
 from behavior_id.core.risk_map import ACTIONS
 from behavior_id.studies import traffic
 
@@ -206,7 +207,8 @@ def test_runner_writes_tables_deterministically(tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
     assert (tmp_path / "a" / "variants.png").read_bytes()[:4] == b"\x89PNG"
     summary = pd.read_csv(tmp_path / "a" / "summary.csv")
-    assert set(summary["variant"]) == {"paper", "floor", "reanchored", "lane_target"}
+    assert set(summary["variant"]) == set(VARIANTS)
+    assert (summary["position_rmse_m"] > 0).all()
     table = (tmp_path / "a" / "summary.md").read_text().splitlines()
     every = summary[summary["maneuver"] == "all"]
     assert len(table) == 2 + len(every)
@@ -243,3 +245,28 @@ def test_shipped_scenarios_load():
         scenario = traffic.load(path, load_toml(path))
         assert {s.name for s in scenario.lane_change} == {"fast", "realistic"}
         assert scenario.noise[0].white_std == 0.05
+
+
+def test_position_error_counts_the_rows_after_each_tracks_warm_up():
+    """Estimates 0.3 m ahead and 0.4 m right of the truth after the warm-up: RMSE 0.5 m."""
+    scenario = traffic.Scenario(scenario="t", env="highway-v0",
+                                lane_change=(traffic.LaneChangeSetting("f", 0.6, 0.2),),
+                                noise=(traffic.NoiseLevel("n"),), warmup=1.0)
+    rows = []
+    for vehicle, first in ((0, 0), (1, 5)):
+        for step in range(first, 30):
+            rows.append({"vehicle": vehicle, "step": step, "side": 0, "target_offset": 0.0,
+                         "x": 25.0 * step / 10, "y": 4.0 * vehicle})
+    truth = pd.DataFrame(rows)
+    warm = truth["step"] - truth.groupby("vehicle")["step"].transform("min") < 10
+    estimates = truth[["vehicle", "step"]].assign(
+        p_straight=1.0, p_left=0.0, p_right=0.0,
+        x_est=truth["x"] + np.where(warm, 100.0, 0.3),
+        y_est=truth["y"] - np.where(warm, 100.0, 0.4), vx_est=25.0, vy_est=0.0)
+    events = pd.DataFrame(columns=["vehicle", "onset", "end", "crossing", "direction",
+                                   "aborted"])
+    _, counts, _, _ = traffic.evaluate(scenario, events, estimates, truth, 4.0)
+    assert counts["position_n"] == (30 - 10) + (25 - 10)
+    np.testing.assert_allclose(np.sqrt(counts["position_sq_err"] / counts["position_n"]), 0.5,
+                               rtol=1e-12)
+    assert counts["alarms"] == 0

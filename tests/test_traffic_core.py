@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from behavior_id.core.detection import detection_time
+from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.lane_anchoring import LaneAnchoring
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import transition
@@ -821,3 +823,36 @@ def test_event_detections_reports_minus_one_when_nothing_is_detected():
     assert detected == -1
     assert latency.shape == (3,)
     assert np.isnan(latency).all()
+
+
+def test_an_imm_tracked_bank_with_pi_identity_is_the_classic_one_and_mixing_changes_it():
+    """IMM with Pi = I is classic MMAE (the mixing is then the identity); Pi != I is not."""
+    rng = np.random.default_rng(3)
+    banks = {stay: TrackedBank(three_models(), DT, Q, R, P0, SPEED,
+                               transition=transition_matrix(3, stay)) for stay in (1.0, 0.9)}
+    classic = tracked()
+    for k in range(30):
+        ids = np.array([1, 2, 3]) if k < 20 else np.array([2, 3, 4])
+        z = np.column_stack([ids * 40.0 + SPEED * DT * k, 0.05 * k * (ids - 2)])
+        z = z + 0.05 * rng.standard_normal(z.shape)
+        for tb in (classic, *banks.values()):
+            tb.update(ids, z)
+    np.testing.assert_array_equal(banks[1.0].ids, classic.ids)
+    np.testing.assert_allclose(banks[1.0].bank.weights, classic.bank.weights, rtol=1e-10,
+                               atol=1e-12)
+    np.testing.assert_allclose(banks[1.0].bank.x, classic.bank.x, rtol=1e-10, atol=1e-10)
+    assert np.abs(banks[0.9].bank.weights - classic.bank.weights).max() > 1e-3
+    with pytest.raises(ValueError, match="an IMM bank takes no weight floor; got 0.001"):
+        TrackedBank(three_models(), DT, Q, R, P0, SPEED, weight_floor=1e-3,
+                    transition=transition_matrix(3, 0.9))
+
+
+@pytest.mark.parametrize("variant", ["imm", "lane_target_imm"])
+def test_the_imm_variants_build_imm_banks_without_a_floor(variant):
+    config = ManeuverBankConfig(imm_stay=0.95)
+    tb = config.build(variant, DT, 4.0, LaneChangeShape(), 0.05)
+    assert isinstance(tb.bank, IMMBank)
+    assert tb.bank.weight_floor == 0.0
+    np.testing.assert_allclose(np.diag(tb.bank.transition), 0.95, rtol=1e-15)
+    with pytest.raises(ValueError, match=r"stay must be in \(0, 1\].*got 0"):
+        ManeuverBankConfig(imm_stay=0.0)

@@ -8,7 +8,9 @@
 * ``reanchored``: the weight floor plus :class:`~behavior_id.core.lane_anchoring.LaneAnchoring`;
 * ``lane_target``: onset-free :class:`~behavior_id.core.lane_target.LaneTarget` models (keep the
   lane, steer to the left or right neighbour) with the weight floor and the origin-lane rule of
-  :class:`~behavior_id.core.lane_reference.LaneReference`.
+  :class:`~behavior_id.core.lane_reference.LaneReference`;
+* ``imm`` and ``lane_target_imm``: the models of ``paper`` and of ``lane_target`` in an IMM
+  filter (:mod:`behavior_id.core.imm`) instead of classic MMAE, without a weight floor.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from behavior_id.core.constant_velocity import ConstantVelocity
+from behavior_id.core.imm import transition_matrix
 from behavior_id.core.lane_anchoring import LaneAnchoring
 from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.lane_reference import LaneReference
@@ -25,7 +28,9 @@ from behavior_id.core.lane_target import TARGETS, LaneTarget
 from behavior_id.core.motion_model import MotionModel
 from behavior_id.core.tracked_bank import TrackedBank
 
-VARIANTS = ("paper", "floor", "reanchored", "lane_target")
+VARIANTS = ("paper", "floor", "imm", "reanchored", "lane_target_imm", "lane_target")
+#: The variants that are IMM filters.
+IMM_VARIANTS = ("imm", "lane_target_imm")
 
 
 @dataclass(frozen=True)
@@ -87,8 +92,7 @@ class ManeuverBankConfig:
     """Settings of a maneuver bank over traffic.
 
     Attributes:
-        variants: Bank variants to run (``paper``, ``floor``, ``reanchored``,
-            ``lane_target``); the observer uses the last one.
+        variants: Bank variants to run (:data:`VARIANTS`); the observer uses the last one.
         Q_straight: Process noise per step of the straight model: ``q`` for ``q I`` or its 4
             diagonal entries ([m^2], [m^2/s^2], [m^2], [m^2/s^2]). Straight driving is stiff
             laterally.
@@ -110,6 +114,8 @@ class ManeuverBankConfig:
             origin-lane rule ignores [standard deviations].
         settle_fraction: Distance from a new lane's centre at which the ``lane_target``
             bank's origin lane moves there [lane widths].
+        imm_stay: The IMM variants' probability of keeping the mode from one step to the next
+            (the rest is shared evenly by the other modes).
     """
 
     variants: tuple[str, ...] = VARIANTS
@@ -126,6 +132,7 @@ class ManeuverBankConfig:
     dormant_weight: float = 0.1
     noise_margin: float = 2.0
     settle_fraction: float = 0.05
+    imm_stay: float = 0.99
 
     def __post_init__(self) -> None:
         if not self.variants:
@@ -146,6 +153,7 @@ class ManeuverBankConfig:
             raise ValueError(f"weight_floor must be in [0, 1/3); got {self.weight_floor!r}")
         LaneAnchoring(4.0, self.dormant_weight, noise_margin=self.noise_margin)  # validates
         LaneReference(4.0, self.settle_fraction, noise_margin=self.noise_margin)
+        transition_matrix(3, self.imm_stay)  # validates
 
     def shape(self, calibrated: LaneChangeShape) -> LaneChangeShape:
         """The calibrated lane-change shape with this config's own values where set."""
@@ -172,15 +180,17 @@ class ManeuverBankConfig:
             raise ValueError(f"variant must be one of {VARIANTS}; got {variant!r}")
         shape = self.shape(calibrated)
         r = self.R if self.R is not None else max(white_std ** 2, 1e-4)
-        floor = 0.0 if variant == "paper" else self.weight_floor
-        if variant == "lane_target":
+        floor = 0.0 if variant in ("paper", *IMM_VARIANTS) else self.weight_floor
+        transition = transition_matrix(3, self.imm_stay) if variant in IMM_VARIANTS else None
+        if variant in ("lane_target", "lane_target_imm"):
             Q = np.stack([diagonal("Q_straight", self.Q_straight, 4),
                           *[diagonal("Q_lane_target", self.Q_lane_target, 4)] * 2])
             return TrackedBank(lane_target_models(lane_width, shape.stiffness, shape.damping),
                                dt, Q, r * np.eye(2), diagonal("P0", self.P0, 4),
                                self.initial_speed, weight_floor=floor,
                                anchoring=LaneReference(lane_width, self.settle_fraction,
-                                                       noise_margin=self.noise_margin))
+                                                       noise_margin=self.noise_margin),
+                               transition=transition)
         Q = np.stack([diagonal("Q_straight", self.Q_straight, 4),
                       *[diagonal("Q_lane_change", self.Q_lane_change, 4)] * 2])
         anchoring = (LaneAnchoring(lane_width, self.dormant_weight,
@@ -188,4 +198,4 @@ class ManeuverBankConfig:
                      if variant == "reanchored" else None)
         return TrackedBank(maneuver_models(lane_width, shape.length), dt, Q, r * np.eye(2),
                            diagonal("P0", self.P0, 4), self.initial_speed,
-                           weight_floor=floor, anchoring=anchoring)
+                           weight_floor=floor, anchoring=anchoring, transition=transition)

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from behavior_id.core.imm import IMMBank
 from behavior_id.core.lane_anchoring import LaneAnchoring
 from behavior_id.core.lane_reference import LaneReference
 from behavior_id.core.mmae_bank import MMAEBank
@@ -13,7 +14,7 @@ from behavior_id.core.motion_model import MotionModel
 
 
 class TrackedBank:
-    """One :class:`MMAEBank` row per tracked vehicle.
+    """One :class:`MMAEBank` (or, with ``transition``, :class:`IMMBank`) row per tracked vehicle.
 
     Each :meth:`update` receives the ids in view and their measurements: tracks of ids no longer
     in view are dropped, new ids get a track initialised at their first measurement, and then
@@ -32,13 +33,22 @@ class TrackedBank:
         anchoring: Re-anchoring rules (:mod:`.lane_anchoring` for the sinusoids,
             :mod:`.lane_reference` for the lane-target models), or ``None`` for anchors fixed
             at track birth.
+        transition: IMM's mode-transition matrix ``(M, M)``; given, the bank is an
+            :class:`IMMBank` (which takes no weight floor), otherwise classic MMAE.
     """
 
     def __init__(self, models: Sequence[MotionModel], dt: float, Q: np.ndarray, R: np.ndarray,
                  P0: np.ndarray, initial_speed: float, *, weight_floor: float = 0.0,
-                 anchoring: LaneAnchoring | LaneReference | None = None) -> None:
-        self.bank = MMAEBank(models, dt, Q, R, np.empty((0, 4)), P0, weight_floor=weight_floor,
-                             n_tracks=0)
+                 anchoring: LaneAnchoring | LaneReference | None = None,
+                 transition: np.ndarray | None = None) -> None:
+        if transition is None:
+            self.bank = MMAEBank(models, dt, Q, R, np.empty((0, 4)), P0,
+                                 weight_floor=weight_floor, n_tracks=0)
+        elif weight_floor:
+            raise ValueError(f"an IMM bank takes no weight floor; got {weight_floor!r}")
+        else:
+            self.bank = IMMBank(models, dt, Q, R, np.empty((0, 4)), P0, transition=transition,
+                                n_tracks=0)
         self.P0 = np.asarray(P0, dtype=np.float64)
         self.initial_speed = float(initial_speed)
         self.anchoring = anchoring

@@ -404,7 +404,9 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
     simulator), outside any lane-change event and its grace period, after the track's warm-up.
 
     Returns:
-        Per-event detections, false-alarm counts ``{"alarms", "straight_min"}``, the step-level
+        Per-event detections, false-alarm and error counts ``{"alarms", "straight_min",
+        "position_sq_err", "position_n"}`` (the squared position error [m^2] summed over the
+        estimate rows after each track's warm-up, and their number), the step-level
         confusion counts, and the true model index per estimate row.
     """
     dt, warmup = scenario.dt, round(scenario.warmup * scenario.frequency)
@@ -455,8 +457,11 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
         lo, hi = starts[v], ends[v]
         alarms += false_alarms(weights_all[lo:hi], straight[lo:hi], scenario.threshold)
     counts = confusion(true_model[age >= warmup], weights_all[age >= warmup])
+    # |p_est - p|^2 = (x_est - x)^2 + (y_est - y)^2 over the rows after the warm-up
+    error = (estimates[["x_est", "y_est"]].to_numpy() - at[["x", "y"]].to_numpy())[age >= warmup]
     return (pd.DataFrame(rows, columns=DETECTION_COLUMNS),
-            {"alarms": alarms, "straight_min": straight.sum() * dt / 60}, counts,
+            {"alarms": alarms, "straight_min": straight.sum() * dt / 60,
+             "position_sq_err": float(np.sum(error ** 2)), "position_n": len(error)}, counts,
             pd.Series(true_model, index=estimates.index))
 
 
@@ -490,6 +495,8 @@ def summarize(events: pd.DataFrame, alarms: pd.DataFrame) -> pd.DataFrame:
                 "median_lead_s": _quantile(sel["lead_s"].dropna(), 50),
                 "false_alarms_per_vehicle_min": fa_rate,
                 "straight_vehicle_min": group["straight_min"].sum(),
+                "position_rmse_m": float(np.sqrt(group["position_sq_err"].sum()
+                                                 / max(group["position_n"].sum(), 1))),
             })
     return pd.DataFrame(table)
 
