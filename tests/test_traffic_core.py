@@ -842,7 +842,7 @@ def test_an_imm_tracked_bank_with_pi_identity_is_the_classic_one_and_mixing_chan
                                atol=1e-12)
     np.testing.assert_allclose(banks[1.0].bank.x, classic.bank.x, rtol=1e-10, atol=1e-10)
     assert np.abs(banks[0.9].bank.weights - classic.bank.weights).max() > 1e-3
-    with pytest.raises(ValueError, match="an IMM bank takes no weight floor; got 0.001"):
+    with pytest.raises(ValueError, match=r"an IMM bank takes no weight floor; got 0\.001"):
         TrackedBank(three_models(), DT, Q, R, P0, SPEED, weight_floor=1e-3,
                     transition=transition_matrix(3, 0.9))
 
