@@ -29,6 +29,7 @@ from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import N_PARAMS, MotionModel
+from behavior_id.peak_memory import baseline_mib, peak_rss_mib
 
 DT = 0.1
 MODELS: list[MotionModel] = maneuver_models(3.7, 150.0)
@@ -130,6 +131,14 @@ def time_filterpy(n: int, steps: int) -> float:
     return _best_of(run)
 
 
+def footprint(kind: str, n: int, steps: int) -> None:
+    """Build and step one implementation (``mmae``, ``imm`` or ``filterpy``), for its memory."""
+    if kind == "filterpy":
+        time_filterpy(n, steps)
+    else:
+        time_bank(n, steps, {"mmae": _mmae, "imm": _imm}[kind])
+
+
 def phase_shares(n: int, steps: int) -> dict[str, float]:
     """Share of a bank step spent in each kernel, from timing the kernels one by one."""
     m = len(MODELS)
@@ -169,9 +178,13 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         out_dir: Output folder.
 
     Returns:
-        One row per size with both rates, their ratio and the bank's phase shares.
+        One row per size with both rates, their ratio, the bank's phase shares and the peak
+        resident memory of each implementation, each in a fresh process
+        (:mod:`behavior_id.peak_memory`; ``baseline_rss_mib`` is such a process that only
+        imports this module).
     """
     rows = []
+    baseline = baseline_mib(__name__)
     for n in sizes:
         ours = n * steps / time_bank(n, steps)
         timed = min(n, filterpy_tracks)
@@ -182,7 +195,10 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "filterpy_vehicle_steps_per_s": reference,
                      "filterpy_tracks_timed": timed, "speedup": ours / reference,
                      **phase_shares(n, steps), "imm_vehicle_steps_per_s": imm,
-                     "mmae_over_imm": ours / imm})
+                     "mmae_over_imm": ours / imm, "baseline_rss_mib": baseline,
+                     "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
+                     "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
+                     "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps)})
     table = pd.DataFrame(rows)
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
     return table

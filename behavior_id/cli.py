@@ -20,10 +20,10 @@ DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "experiments/paper_stage2.t
 
 
 def _studies() -> dict:
-    from behavior_id.studies import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2
+    from behavior_id.studies import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2, sweep
 
     return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
-            "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm}
+            "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm, "sweep": sweep}
 
 
 def _load(path: str | Path) -> tuple[object, object]:
@@ -60,6 +60,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _scheduler_address(text: str) -> str:
+    host, _, port = text.removeprefix("tcp://").rpartition(":")
+    if not text.startswith("tcp://") or not host or not port.isdigit():
+        raise argparse.ArgumentTypeError(f"expected tcp://HOST:PORT, got {text!r}")
+    return text
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser."""
     p = argparse.ArgumentParser(prog="behavior-id", description=(
@@ -91,21 +98,44 @@ def parser() -> argparse.ArgumentParser:
     plan.add_argument("--noise", help="noise level (default the scenario's first)")
     plan.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
     plan.add_argument("--no-progress", action="store_true")
+    sweep = sub.add_parser("sweep", help="run a parameter sweep (study = \"sweep\") on a local "
+                                         "process pool or a Dask cluster")
+    sweep.add_argument("file", type=Path, help="a sweep experiment file (experiments/*.toml)")
+    sweep.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
+    sweep.add_argument("--seeds", type=_positive_int, help="override the episodes per cell")
+    sweep.add_argument("--workers", type=_positive_int, help="local processes (default the "
+                                                             "file's workers)")
+    sweep.add_argument("--scheduler", type=_scheduler_address,
+                       help="run on the Dask cluster of this scheduler, tcp://HOST:PORT")
+    sweep.add_argument("--no-progress", action="store_true")
     render = sub.add_parser("render", help="render an episode of the MMAE planner as a GIF")
     render.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
     render.add_argument("--out", type=Path, required=True, help="the GIF to write")
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--seconds", type=float, help="length (default the scenario's)")
-    bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop")
+    bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop, the "
+                                             "observer's overhead, the sweep's speed-up, and "
+                                             "their memory")
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
     bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
     bench.add_argument("--filterpy-tracks", type=_positive_int, default=100,
                        help="tracks timed in the filterpy loop (its cost is linear in n)")
-    bench.add_argument("--observer-vehicles", type=_positive_int, nargs="+", default=[50],
+    bench.add_argument("--observer-vehicles", type=_positive_int, nargs="+",
+                       default=[20, 50, 100],
                        help="vehicle counts for the observer overhead on highway-v0")
     bench.add_argument("--observer-steps", type=_positive_int, default=100)
+    bench.add_argument("--sweep-cells", type=_positive_int, default=8,
+                       help="episodes of the sweep timed with 1 and with 2 local workers")
     bench.add_argument("--out", type=Path, default=Path("results/benchmarks"))
+    soak = sub.add_parser("soak", help="an hour of simulated highway traffic through the "
+                                       "observer, resident memory sampled every minute")
+    soak.add_argument("--minutes", type=_positive_int, default=60, help="simulated minutes")
+    soak.add_argument("--vehicles", type=_positive_int, default=30,
+                      help="vehicles kept on the road besides the ego")
+    soak.add_argument("--sensor-range", type=float, default=100.0, help="[m]")
+    soak.add_argument("--out", type=Path, default=Path("results/benchmarks"))
+    soak.add_argument("--no-progress", action="store_true")
     return p
 
 
@@ -123,6 +153,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       "repository root)")
                 out = run_file(path, None, args.seeds, not args.no_progress)
                 print(f"wrote {out}/")
+        elif args.command == "sweep":
+            from behavior_id.studies import sweep
+
+            module, study = _load(args.file)
+            if module is not sweep:
+                raise ConfigError(f"{args.file}: sweep takes a file with study = \"sweep\"")
+            out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+            sweep.run(study, out, seeds=args.seeds, workers=args.workers,
+                      scheduler=args.scheduler, progress=not args.no_progress)
+            print(f"wrote {out}/")
         elif args.command == "calibrate":
             from behavior_id.atomic_io import write_csv
             from behavior_id.studies import traffic
@@ -160,6 +200,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, args.out)
             print(table.to_string(index=False))
             table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, args.out)
+            print(table.to_string(index=False))
+            from behavior_id.sweep_benchmark import run_sweep_benchmark
+
+            table = run_sweep_benchmark(args.sweep_cells, args.out)
+            print(table.to_string(index=False))
+        elif args.command == "soak":
+            from behavior_id.soak_benchmark import run_soak
+
+            if not args.sensor_range > 0:
+                raise ConfigError(f"--sensor-range must be > 0; got {args.sensor_range!r}")
+            table = run_soak(args.minutes, args.vehicles, args.sensor_range, args.out,
+                             progress=not args.no_progress)
             print(table.to_string(index=False))
     except ConfigError as error:
         print(f"behavior-id: error: {error}", file=sys.stderr)

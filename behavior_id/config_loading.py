@@ -31,7 +31,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         Its contents.
 
     Raises:
-        ConfigError: If the file is missing or is not valid TOML.
+        ConfigError: If the file is missing, unreadable or is not valid UTF-8 TOML.
     """
     path = Path(path)
     if not path.is_file():
@@ -41,6 +41,11 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(handle)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: invalid TOML: {error}") from error
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"{path}: invalid TOML: not UTF-8 text ({error.reason} at byte "
+                          f"{error.start})") from error
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read: {error.strerror}") from error
 
 
 def _type_name(tp: Any) -> str:

@@ -19,6 +19,7 @@ from behavior_id.adapters.highway_observer import ManeuverObserver
 from behavior_id.atomic_io import write_csv
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.peak_memory import peak_rss_mib
 
 REPEATS = 3
 
@@ -34,24 +35,35 @@ def _seconds(env: gym.Env, steps: int) -> float:
     return time.perf_counter() - start
 
 
+def _environments(count: int) -> dict[str, gym.Env]:
+    """highway-v0 with ``count`` vehicles: bare, observed (banks), observed with risk."""
+    config = {"vehicles_count": count, "simulation_frequency": 10, "policy_frequency": 10,
+              "duration": 10_000}
+    return {"bare": gym.make("highway-v0", config=config),
+            "observed": ManeuverObserver(gym.make("highway-v0", config=config),
+                                         noise=NoiseModel(0.05), sensor_range=1e6),
+            "risk": ManeuverObserver(gym.make("highway-v0", config=config),
+                                     noise=NoiseModel(0.05), sensor_range=1e6,
+                                     risk=RiskSettings())}
+
+
+def footprint(kind: str, count: int, steps: int) -> None:
+    """Build one environment of :func:`_environments` and step it, for its memory."""
+    env = _environments(count)[kind]
+    _seconds(env, steps)
+
+
 def run_observer_benchmark(vehicles: Sequence[int], steps: int, out_dir: str | Path
                            ) -> pd.DataFrame:
     """Time ``steps`` steps of highway-v0 with and without the observer for each vehicle count.
 
     Returns:
-        One row per vehicle count: milliseconds per step of each and the overheads [%].
+        One row per vehicle count: milliseconds per step of each, the overheads [%] and the
+        peak resident memory of each environment stepped in a fresh process [MiB].
     """
     rows = []
     for count in vehicles:
-        config = {"vehicles_count": count, "simulation_frequency": 10, "policy_frequency": 10,
-                  "duration": 10_000}
-        bare = gym.make("highway-v0", config=config)
-        envs = {"bare": bare,
-                "observed": ManeuverObserver(gym.make("highway-v0", config=config),
-                                             noise=NoiseModel(0.05), sensor_range=1e6),
-                "risk": ManeuverObserver(gym.make("highway-v0", config=config),
-                                         noise=NoiseModel(0.05), sensor_range=1e6,
-                                         risk=RiskSettings())}
+        envs = _environments(count)
         for env in envs.values():
             _seconds(env, 2)  # compile the kernels outside the timing
         best = dict.fromkeys(envs, float("inf"))
@@ -63,7 +75,11 @@ def run_observer_benchmark(vehicles: Sequence[int], steps: int, out_dir: str | P
                      "observed_ms_per_step": 1e3 * best["observed"] / steps,
                      "with_risk_ms_per_step": 1e3 * best["risk"] / steps,
                      "overhead_pct": 100 * (best["observed"] / best["bare"] - 1),
-                     "risk_overhead_pct": 100 * (best["risk"] / best["bare"] - 1)})
+                     "risk_overhead_pct": 100 * (best["risk"] / best["bare"] - 1),
+                     **{f"{name}_peak_rss_mib": peak_rss_mib(footprint, name, count, steps)
+                        for name in envs}})
+        for env in envs.values():
+            env.close()
     table = pd.DataFrame(rows)
     write_csv(table.round(4), Path(out_dir) / "observer_overhead.csv")
     return table

@@ -1,14 +1,26 @@
-"""The benchmark command runs and writes its tables (what it measures is not asserted)."""
+"""The benchmark command writes its tables (the timings themselves are not asserted)."""
 
 import numpy as np
 import pandas as pd
 
 from behavior_id.cli import main
+from behavior_id.peak_memory import baseline_mib, peak_rss_mib
+
+
+def hold(mib: int) -> None:
+    block = np.ones(mib * 2**20 // 8)  # touched, so resident
+    assert block.sum() > 0
+
+
+def test_peak_memory_sees_an_allocation_in_a_fresh_process():
+    base = baseline_mib(__name__)
+    assert peak_rss_mib(hold, 200) - base > 180
+    assert peak_rss_mib(hold, 1) - base < 60
 
 
 def test_benchmark_writes_both_tables(tmp_path):
     assert main(["benchmark", "--sizes", "1", "3", "--steps", "2", "--filterpy-tracks", "2",
-                 "--observer-vehicles", "10", "--observer-steps", "2",
+                 "--observer-vehicles", "10", "--observer-steps", "2", "--sweep-cells", "2",
                  "--out", str(tmp_path)]) == 0
     bank = pd.read_csv(tmp_path / "bank_throughput.csv")
     assert list(bank["n_tracks"]) == [1, 3]
@@ -23,3 +35,11 @@ def test_benchmark_writes_both_tables(tmp_path):
             > 0).all().all()
     np.testing.assert_allclose(observer["risk_overhead_pct"], 100 * (
         observer["with_risk_ms_per_step"] / observer["bare_ms_per_step"] - 1), atol=0.05)
+    memory = ["bare_peak_rss_mib", "observed_peak_rss_mib", "risk_peak_rss_mib"]
+    assert (observer[memory] > 50).all().all()
+    assert (bank[["bank_peak_rss_mib", "filterpy_peak_rss_mib"]] > 50).all().all()
+    sweep = pd.read_csv(tmp_path / "sweep_speedup.csv")
+    assert list(sweep["workers"]) == [1, 2]
+    np.testing.assert_allclose(sweep["speedup"], sweep["seconds"].iloc[0] / sweep["seconds"],
+                               rtol=1e-3)
+    assert sweep["worker_peak_rss_mib"].iloc[1] > 50

@@ -103,3 +103,47 @@ def test_shipped_experiment_file_loads():
     assert study.cases[0].name == "baseline"
     assert study.seeds >= 100
     assert {"baseline", "q0.1_r0.0025"} <= {c.name for c in study.cases}
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "{missing}"], ["calibrate", "{missing}"], ["plan", "{missing}"],
+    ["render", "{missing}", "--out", "{tmp}/x.gif"], ["sweep", "{missing}"],
+    ["run", "{tmp}"], ["plan", "{binary}"],
+])
+def test_every_command_names_a_missing_or_unreadable_file_in_one_line(tmp_path, capsys, argv):
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\x00\xff\x00 = = =")
+    argv = [a.format(missing=tmp_path / "missing.toml", tmp=tmp_path, binary=binary)
+            for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("behavior-id: error: ") and err.count("\n") == 1
+    assert ("no such file" in err) or ("invalid TOML" in err), err
+    assert str(Path(argv[1])) in err
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    (["plan", str(STAGE1)], "plan takes a scenario file"),
+    (["calibrate", str(STAGE1)], "calibrate takes a scenario file"),
+    (["soak", "--sensor-range", "-5"], "--sensor-range must be > 0; got -5.0"),
+])
+def test_a_file_of_the_wrong_kind_or_a_bad_value_is_one_line(capsys, argv, expected):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
+
+
+def test_a_wrong_type_in_a_scenario_file_is_one_line(tmp_path, capsys):
+    text = (ROOT / "scenarios" / "merge.toml").read_text().replace("seeds = ", "seeds = 'x' #", 1)
+    path = tmp_path / "merge.toml"
+    path.write_text(text)
+    assert main(["plan", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "seeds = 'x': expected int" in err and err.count("\n") == 1
+
+
+def test_help_lists_the_scale_commands():
+    done = subprocess.run([sys.executable, "-m", "behavior_id.cli", "--help"],
+                          capture_output=True, text=True, check=True)
+    for command in ("sweep", "soak", "plan", "render"):
+        assert command in done.stdout

@@ -11,12 +11,12 @@ def test_rows_numbers_and_missing_values():
            "identified_pct": 98.85, "before_crossing_pct": 97.7, "median_latency_s": 0.5,
            "p10_latency_s": 0.25, "p90_latency_s": np.nan, "within_0.5s_pct": 60.0,
            "within_1s_pct": 80.44, "misclassified_pct": 0.0,
-           "false_alarms_per_vehicle_min": 0.0412}
+           "false_alarms_per_vehicle_min": 0.0412, "position_rmse_m": 0.09126}
     frame = pd.DataFrame([row | {"maneuver": "all"}, row | {"maneuver": "left"}])
     lines = markdown(frame).splitlines()
     assert len(lines) == 3
     assert lines[2] == ("| realistic | white_5cm | lane_target | 87 | 99 | 98 | "
-                        "0.5 [0.25, \u2013] | 60 | 80 | 0 | 0.04 |")
+                        "0.5 [0.25, \u2013] | 60 | 80 | 0 | 0.04 | 0.091 |")
     assert len(markdown(frame, "left").splitlines()) == 3
 
 

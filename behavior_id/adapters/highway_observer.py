@@ -39,6 +39,8 @@ TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "world_x", "world_y", "p_st
 #: Columns ``info["tracks"]`` gains with risk settings: the pair's risk against the ego.
 RISK_COLUMNS = ["p_collision", "time_to_conflict_s", "ttc_s", "time_to_react_s", "horizon",
                 "expectation", "at_fault", "avoidability"]
+#: Steps between two clean-ups of the state kept for vehicles that left the road.
+FORGET_EVERY = 100
 MAP_COLUMNS = ["action", "p_collision", "time_to_conflict_s", "horizon", "expectation"]
 
 
@@ -93,6 +95,15 @@ class ManeuverObserver(gym.Wrapper):
         """The stable id of a highway-env vehicle in this episode (as in ``info["tracks"]``)."""
         return self._ids.of(vehicle)
 
+    def kept(self) -> dict[str, int]:
+        """What the observer holds per vehicle: tracks, vehicle ids, noise walks, frames.
+
+        Bounded by the vehicles on the road, however long the run: see :data:`FORGET_EVERY`.
+        """
+        return {"tracks": 0 if self.tracks is None else self.tracks.bank.n_tracks,
+                "vehicles_known": len(self._ids), "vehicles_seen": self._ids.issued,
+                "noise_walks": len(self._noise), "frames": len(self._frame)}
+
     @property
     def dt(self) -> float:
         """Observation period [s]: one policy step."""
@@ -119,6 +130,7 @@ class ManeuverObserver(gym.Wrapper):
         else:  # an unseeded reset continues from the last seed, as highway-env's traffic does
             rng = np.random.default_rng(self._seeds.spawn(1)[0])
         self._noise = MeasurementNoise(self.noise_model, rng)
+        self._steps = 0
         lane_width = float(road.network.lanes_list()[0].width)
         self.tracks = self.bank_config.build(self.bank_config.variants[-1], self.dt, lane_width,
                                              self.shape, self.noise_model.white_std)
@@ -142,6 +154,11 @@ class ManeuverObserver(gym.Wrapper):
 
     def _observe(self) -> dict[str, Any]:
         env = self.env.unwrapped
+        self._steps += 1
+        if self._steps % FORGET_EVERY == 0:  # vehicles removed from the road: drop their state
+            alive = self._ids.alive()
+            self._noise.forget(alive)
+            self._frame.forget(alive)
         snapshot = observe(env, self._frame, self._ids, self.sensor_range, truth=False)
         z = self._noise.measure(snapshot.ids, snapshot.xy, self.dt)
         self.tracks.update(snapshot.ids, z, snapshot.direction)

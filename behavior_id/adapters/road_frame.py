@@ -71,6 +71,15 @@ class RoadFrame:
         self._frames[vehicle_id] = (edge, dx, dy)
         return s + dx, y + dy
 
+    def forget(self, keep: np.ndarray) -> None:
+        """Drop the frames of every vehicle not in ``keep`` (ids ``(k,)``), gone for good."""
+        keep_set = set(np.asarray(keep, dtype=np.int64).tolist())
+        self._frames = {vid: f for vid, f in self._frames.items() if vid in keep_set}
+
+    def __len__(self) -> int:
+        """Number of vehicles with a kept frame."""
+        return len(self._frames)
+
     def world(self, vehicle_id: int, x: float, y: float) -> tuple[float, float]:
         """highway-env world position of a road-frame point ``(x, y)`` [m] of a vehicle.
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -26,18 +27,36 @@ TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed", "crashed")
 
 
 class VehicleIds:
-    """Stable vehicle ids within an episode: 0, 1, ... in order of first sight."""
+    """Stable vehicle ids within an episode: 0, 1, ... in order of first sight.
+
+    The vehicles are held weakly: one that highway-env removes from the road is forgotten
+    (its id is never given again), so a long run with traffic coming and going keeps no dead
+    vehicles alive.
+    """
 
     def __init__(self) -> None:
-        self._ids: dict[int, tuple[Any, int]] = {}
+        self._ids: weakref.WeakKeyDictionary[Any, int] = weakref.WeakKeyDictionary()
+        self._next = 0
 
     def of(self, vehicle: Any) -> int:
         """The id of ``vehicle``, assigned on first sight."""
-        entry = self._ids.get(id(vehicle))
-        if entry is None or entry[0] is not vehicle:
-            entry = (vehicle, len(self._ids))
-            self._ids[id(vehicle)] = entry
-        return entry[1]
+        vid = self._ids.get(vehicle)
+        if vid is None:
+            vid = self._ids[vehicle] = self._next
+            self._next += 1
+        return vid
+
+    @property
+    def issued(self) -> int:
+        """How many ids were given so far."""
+        return self._next
+
+    def alive(self) -> np.ndarray:
+        """The ids of the vehicles that still exist, ascending."""
+        return np.sort(np.fromiter(self._ids.values(), dtype=np.int64, count=len(self._ids)))
+
+    def __len__(self) -> int:
+        return len(self._ids)
 
 
 @dataclass(frozen=True)
@@ -152,7 +171,7 @@ def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | Non
     return env
 
 
-def _ego_drives_itself(env: Any) -> None:
+def ego_drives_itself(env: Any) -> None:
     """Replace the ego by an IDM/MOBIL copy of itself, so the sensor car drives like traffic."""
     ego = env.vehicle
     driver = IDMVehicle.create_from(ego)
@@ -188,7 +207,7 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
     env.reset(seed=seed)
     unwrapped = env.unwrapped
     if ego_drives:
-        _ego_drives_itself(unwrapped)
+        ego_drives_itself(unwrapped)
     scripted = place_actors(unwrapped, actors)
     dt = 1.0 / float(unwrapped.config["policy_frequency"])
     frame, ids = RoadFrame(unwrapped.road.network), VehicleIds()

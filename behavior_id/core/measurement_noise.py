@@ -71,3 +71,16 @@ class MeasurementNoise:
         z = positions + white + walk
         z[dropped] = np.nan
         return z
+
+    def forget(self, keep: np.ndarray) -> None:
+        """Drop the random-walk offsets of every vehicle not in ``keep`` (ids ``(k,)``).
+
+        For long runs where vehicles leave for good; a forgotten vehicle seen again starts a
+        new walk at 0.
+        """
+        keep_set = set(np.asarray(keep, dtype=np.int64).tolist())
+        self._walk = {vid: walk for vid, walk in self._walk.items() if vid in keep_set}
+
+    def __len__(self) -> int:
+        """Number of vehicles whose random-walk offset is kept."""
+        return len(self._walk)

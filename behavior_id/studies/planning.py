@@ -13,10 +13,11 @@ Four policies drive the ego of a scenario's traffic, on the same seeds:
 Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` built from the
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
-Episodes run in parallel on a local process pool; the tables do not depend on the number of
-workers. Each finished episode is kept in ``<out>/.plan_cells/``, keyed by a hash of everything
-that determines it (the scenario, the cell and the package's source code), so a run that is
-killed and restarted skips its finished episodes, and a code change starts afresh.
+Episodes run in parallel on a local process pool (:mod:`behavior_id.cell_pool`); the tables do
+not depend on the number of workers. Each finished episode is kept in ``<out>/.plan_cells/``,
+keyed by a hash of everything that determines it (the scenario, the cell and the package's
+source code), so a run that is killed and restarted skips its finished episodes, and a code
+change starts afresh.
 
 The summary gives, per policy, the crash rate with its Wilson 95 % interval, the mean speed
 and lane changes per episode with Student-t 95 % intervals, and one-sided Fisher exact tests
@@ -26,20 +27,15 @@ of the MMAE planner crashing less than each other policy.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import hashlib
-import json
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy import stats
-from tqdm import tqdm
 
 from behavior_id.atomic_io import write_csv, write_text
+from behavior_id.cell_pool import cell_key, run_cells
 from behavior_id.config_loading import ConfigError
 from behavior_id.core.maneuver_bank import LaneChangeShape
 from behavior_id.studies.traffic import Scenario, shapes
@@ -185,52 +181,6 @@ def plot(summary: pd.DataFrame, path: Path, title: str) -> Path:
     return out
 
 
-class _InProcess:
-    """``map`` in this process, with the executor's context-manager protocol."""
-
-    def __enter__(self) -> _InProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    @staticmethod
-    def map(function, items):
-        return map(function, items)
-
-
-@functools.lru_cache(maxsize=1)
-def _code_version() -> str:
-    """A hash of the package's sources and of its libraries' versions.
-
-    A kept episode is reused only by the same code on the same libraries.
-    """
-    digest = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parents[1].rglob("*.py")):
-        digest.update(path.read_bytes())
-    for package in ("highway-env", "gymnasium", "numpy", "scipy", "numba"):
-        digest.update(f"{package}={metadata.version(package)}".encode())
-    return digest.hexdigest()
-
-
-def _cell_path(out: Path, cell: PlanCell) -> Path:
-    """Where one finished episode is kept: keyed by everything that determines it."""
-    key = hashlib.sha256(repr((_code_version(), cell.scenario, cell.setting, cell.noise,
-                               cell.shape, cell.policy, cell.seed)).encode()).hexdigest()[:16]
-    return out / ".plan_cells" / f"{cell.policy}_{cell.seed}_{key}.json"
-
-
-def _cached(out: Path, cell: PlanCell) -> dict[str, object] | None:
-    path = _cell_path(out, cell)
-    return json.loads(path.read_text()) if path.is_file() else None
-
-
-def _cache(out: Path, cell: PlanCell, row: dict[str, object]) -> None:
-    path = _cell_path(out, cell)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_text(json.dumps(row, sort_keys=True), path)
-
-
 def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int = 1,
         policies: Sequence[str] = POLICIES, setting: str | None = None,
         noise: str | None = None, progress: bool = True) -> pd.DataFrame:
@@ -266,16 +216,9 @@ def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int 
     shape = shapes(scenario, out, progress)[names[s]]
     cells = [PlanCell(scenario, s, k, shape, policy, seed) for policy in policies
              for seed in range(episodes)]
-    rows = [_cached(out, cell) for cell in cells]
-    todo = [i for i, row in enumerate(rows) if row is None]
-    bar = tqdm(total=len(cells), initial=len(cells) - len(todo),
-               desc=f"{scenario.scenario} plan", unit="episode", disable=not progress)
-    with ProcessPoolExecutor(workers) if workers > 1 else _InProcess() as pool:
-        for i, row in zip(todo, pool.map(run_episode, [cells[i] for i in todo]), strict=True):
-            rows[i] = row
-            _cache(out, cells[i], row)  # a killed run keeps its finished episodes
-            bar.update()
-    bar.close()
+    rows = run_cells(run_episode, cells, [cell_key(cell) for cell in cells],
+                     out / ".plan_cells", workers=workers, desc=f"{scenario.scenario} plan",
+                     unit="episode", progress=progress)
     table = pd.DataFrame(rows, columns=EPISODE_COLUMNS).assign(
         scenario=scenario.scenario, setting=names[s], noise=levels[k])
     write_csv(table, out / "plan_episodes.csv")
