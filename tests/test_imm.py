@@ -112,3 +112,41 @@ def test_comparison_study_runs_every_estimator_on_the_same_cells(tmp_path):
     # the same measurements: every estimator's RMSE is of the same order
     by_cell = table.groupby(["stage", "case", "maneuver"])["position_rmse_m"]
     assert (by_cell.max() / by_cell.min()).max() < 2.0
+
+
+def test_the_traffic_comparison_sets_each_variant_in_its_column(tmp_path):
+    import pandas as pd
+    import pytest
+
+    from behavior_id.config_loading import ConfigError
+    from behavior_id.studies import mmae_vs_imm
+
+    rows = []
+    for noise in ("white_5cm", "white_20cm"):
+        for k, variant in enumerate(("paper", "floor", "imm", "reanchored", "lane_target_imm",
+                                     "lane_target")):
+            for maneuver in ("left", "all"):
+                rows.append({"scenario": "s", "setting": "fast", "noise": noise,
+                             "variant": variant, "maneuver": maneuver, "events": 10,
+                             "identified_pct": 10.0 * k, "before_crossing_pct": 10.0 * k,
+                             "median_latency_s": 0.1 * k if k else float("nan"),
+                             "false_alarms_per_vehicle_min": 0.5 * k,
+                             "position_rmse_m": 0.01 * k + (maneuver == "left")})
+    path = tmp_path / "summary.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    table = mmae_vs_imm.traffic_table((str(path),))
+    assert len(table) == 2 * 5
+    assert list(table["variant"][:5]) == ["paper", "floor", "imm", "lane_target",
+                                          "lane_target_imm"]
+    assert list(table["estimator"][:5]) == ["mmae", "mmae_floor", "imm", "mmae_floor", "imm"]
+    assert list(table["noise"]) == ["white_5cm"] * 5 + ["white_20cm"] * 5
+    np.testing.assert_allclose(table["position_rmse_m"][:5], [0.0, 0.01, 0.02, 0.05, 0.04])
+    lines = mmae_vs_imm.traffic_markdown(table).splitlines()
+    assert lines[2] == ("| s | fast | white_5cm | 0 %, - s, 0.00/min, 0.000 m | "
+                        "10 %, 0.1 s, 0.50/min, 0.010 m | 20 %, 0.2 s, 1.00/min, 0.020 m | "
+                        "50 %, 0.5 s, 2.50/min, 0.050 m | 40 %, 0.4 s, 2.00/min, 0.040 m |")
+    pd.DataFrame([r for r in rows if r["variant"] != "imm"]).to_csv(path, index=False)
+    with pytest.raises(ConfigError, match="has no rows of variant 'imm'"):
+        mmae_vs_imm.traffic_table((str(path),))
+    with pytest.raises(ConfigError, match=r"missing\.csv: no such file"):
+        mmae_vs_imm.traffic_table((str(tmp_path / "missing.csv"),))

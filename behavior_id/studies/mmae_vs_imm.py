@@ -48,6 +48,11 @@ class ComparisonStudy:
         floor: Weight floor of ``mmae_floor``.
         stay: IMM's probability of staying in a mode per step.
         seeds: Runs per cell.
+        traffic: ``summary.csv`` files of traffic scenarios run with the bank variants
+            ``paper``, ``floor``, ``imm``, ``lane_target`` and ``lane_target_imm``
+            (``behavior-id run scenarios/<name>.toml``), relative to this file's folder; the
+            study sets them side by side in ``traffic.csv`` and ``traffic.md``. A missing file
+            is an error.
         description: Free text.
     """
 
@@ -59,6 +64,7 @@ class ComparisonStudy:
     floor: float = 1e-3
     stay: float = 0.99
     seeds: int = 100
+    traffic: tuple[str, ...] = ()
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -77,7 +83,8 @@ def load(path: str | Path, data: dict) -> ComparisonStudy:
     study = build_from_file(ComparisonStudy, path, data)
     base = Path(path).parent
     return ComparisonStudy(**{**study.__dict__, "stage1": str(base / study.stage1),
-                              "stage2": str(base / study.stage2)})
+                              "stage2": str(base / study.stage2),
+                              "traffic": tuple(str(base / t) for t in study.traffic)})
 
 
 def factories(study: ComparisonStudy) -> dict[str, Callable[..., MMAEBank]]:
@@ -133,7 +140,69 @@ def run(study: ComparisonStudy, out_dir: str | Path, *, seeds: int | None = None
     out = Path(out_dir)
     write_csv(table, out / "comparison.csv")
     write_text(markdown(table), out / "comparison.md")
+    if study.traffic:
+        side_by_side = traffic_table(study.traffic)
+        write_csv(side_by_side, out / "traffic.csv")
+        write_text(traffic_markdown(side_by_side), out / "traffic.md")
     return table
+
+
+#: Traffic bank variants by (models, estimator).
+TRAFFIC_VARIANTS = {("sinusoid", "mmae"): "paper", ("sinusoid", "mmae_floor"): "floor",
+                    ("sinusoid", "imm"): "imm", ("lane_target", "mmae_floor"): "lane_target",
+                    ("lane_target", "imm"): "lane_target_imm"}
+TRAFFIC_COLUMNS = ["scenario", "setting", "noise", "models", "estimator", "variant", "events",
+                   "identified_pct", "before_crossing_pct", "median_latency_s",
+                   "false_alarms_per_vehicle_min", "position_rmse_m"]
+
+
+def traffic_table(paths: tuple[str, ...]) -> pd.DataFrame:
+    """The estimators side by side on traffic, from the scenarios' ``summary.csv`` files.
+
+    Raises:
+        ConfigError: If a file is missing or lacks one of the variants.
+    """
+    rows = []
+    for path in paths:
+        if not Path(path).is_file():
+            raise ConfigError(f"traffic: {path}: no such file (run the scenario first: "
+                              f"behavior-id run scenarios/<name>.toml)")
+        summary = pd.read_csv(path)
+        summary = summary[summary["maneuver"] == "all"]
+        missing = sorted(set(TRAFFIC_VARIANTS.values()) - set(summary["variant"]))
+        if missing:
+            raise ConfigError(f"traffic: {path} has no rows of variant {missing[0]!r}")
+        by_variant = summary.set_index(["setting", "noise", "variant"])
+        for setting, noise in dict.fromkeys(zip(summary["setting"], summary["noise"],
+                                                strict=True)):
+            for (models, estimator), variant in TRAFFIC_VARIANTS.items():
+                row = by_variant.loc[(setting, noise, variant)]
+                rows.append({**row.to_dict(), "setting": setting, "noise": noise,
+                             "variant": variant, "models": models, "estimator": estimator})
+    table = pd.DataFrame(rows)
+    return table[TRAFFIC_COLUMNS].reset_index(drop=True)
+
+
+def traffic_markdown(table: pd.DataFrame) -> str:
+    """The traffic comparison as Markdown, one row per scenario, setting and noise level.
+
+    Per estimator: identified before the crossing [%], median latency [s], false alarms per
+    vehicle-minute and position RMSE [m].
+    """
+    keys = list(TRAFFIC_VARIANTS)
+    head = " | ".join(f"{m} {e}" for m, e in keys)
+    lines = [f"| scenario | setting | noise | {head} |", "|---|---|---|" + "---|" * len(keys)]
+    for (scenario, setting, noise), group in table.groupby(["scenario", "setting", "noise"],
+                                                           sort=False):
+        cells = []
+        for models, estimator in keys:
+            r = group[(group["models"] == models) & (group["estimator"] == estimator)].iloc[0]
+            latency = "-" if np.isnan(r["median_latency_s"]) else f"{r['median_latency_s']:.2g}"
+            cells.append(f"{r['before_crossing_pct']:.0f} %, {latency} s, "
+                         f"{r['false_alarms_per_vehicle_min']:.2f}/min, "
+                         f"{r['position_rmse_m']:.3f} m")
+        lines.append(f"| {scenario} | {setting} | {noise} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(table: pd.DataFrame) -> str:

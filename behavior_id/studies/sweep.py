@@ -55,6 +55,9 @@ class SweepStudy:
             other; they replace the scenario's own values.
         duration: Episode length [s]; absent: each scenario's own.
         workers: Local worker processes (the command line's ``--workers`` wins).
+        calibrations: Folder (relative to the experiment file's folder) of the scenarios'
+            ``<scenario>/calibration.csv`` (``behavior-id calibrate``), made there if missing;
+            empty: inside the sweep's output folder.
         description: Free text.
     """
 
@@ -67,6 +70,7 @@ class SweepStudy:
     bank: dict[str, Any] = field(default_factory=dict)
     duration: float | None = None
     workers: int = 1
+    calibrations: str = ""
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -101,7 +105,9 @@ def load(path: str | Path, data: dict) -> SweepStudy:
     """Build the study from a parsed experiment file, rejecting unknown keys."""
     study = build_from_file(SweepStudy, path, data)
     base = Path(path).parent
-    return dataclasses.replace(study, scenarios=tuple(str(base / s) for s in study.scenarios))
+    return dataclasses.replace(study, scenarios=tuple(str(base / s) for s in study.scenarios),
+                               calibrations=str(base / study.calibrations)
+                               if study.calibrations else "")
 
 
 @dataclass(frozen=True)
@@ -140,7 +146,8 @@ def cells(study: SweepStudy, out: Path, progress: bool) -> list[SweepCell]:
             missing = [w for w in wanted if w not in known]
             if missing:
                 raise ConfigError(f"{path}: no {group} {missing[0]!r} (known: {known})")
-        shape = traffic.shapes(scenario, out / "calibration" / scenario.scenario, progress)
+        folder = Path(study.calibrations) if study.calibrations else out / "calibration"
+        shape = traffic.shapes(scenario, folder / scenario.scenario, progress)
         for setting in study.settings or names[:1]:
             for noise in study.noise or levels[:1]:
                 for point in study.bank_points():
