@@ -109,14 +109,13 @@ def run_cells(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any],
         bar.update()
 
     try:
-        if not todo:
-            pass
-        elif scheduler is not None:
-            _run_on_dask(function, cells, todo, scheduler, finish)
+        if scheduler is not None:
+            if todo:  # nothing to hand out: no need to reach the cluster
+                _run_on_dask(function, cells, todo, scheduler, finish)
         elif workers == 1:
             for i in todo:
                 finish(i, function(cells[i]))
-        else:
+        else:  # starts no process while nothing is submitted
             with ProcessPoolExecutor(workers) as pool:
                 futures = {pool.submit(function, cells[i]): i for i in todo}
                 for future in as_completed(futures):

@@ -37,10 +37,6 @@ def _measure(function: Callable[..., Any], args: tuple[Any, ...], pipe: Any) -> 
         raise
 
 
-def _nothing() -> None:
-    return None
-
-
 def peak_rss_mib(function: Callable[..., Any], *args: Any, children: bool = False
                  ) -> float | tuple[float, float]:
     """Peak resident memory [MiB] of a fresh process that runs ``function(*args)``.

@@ -134,6 +134,8 @@ def cells(study: SweepStudy, out: Path, progress: bool) -> list[SweepCell]:
     Raises:
         ConfigError: If a scenario file is bad or a setting or noise name is not in it.
     """
+    # each bank point as the config's own types (lists become tuples), once for all scenarios
+    points = [(point, build(ManeuverBankConfig, point, "bank")) for point in study.bank_points()]
     grid = []
     for path in study.scenarios:
         scenario = traffic.load(path, load_toml(path))
@@ -148,18 +150,20 @@ def cells(study: SweepStudy, out: Path, progress: bool) -> list[SweepCell]:
                 raise ConfigError(f"{path}: no {group} {missing[0]!r} (known: {known})")
         folder = Path(study.calibrations) if study.calibrations else out / "calibration"
         shape = traffic.shapes(scenario, folder / scenario.scenario, progress)
+        variants = []  # the scenario at each bank point, with the point's tags
+        for point, coerced in points:
+            try:
+                bank = dataclasses.replace(scenario.bank,
+                                           **{k: getattr(coerced, k) for k in point})
+            except ValueError as error:
+                raise ConfigError(f"{path}: bank {point}: {error}") from error
+            variants.append((dataclasses.replace(scenario, bank=bank),
+                             tuple((f"bank.{k}", _tag(v)) for k, v in point.items())))
         for setting in study.settings or names[:1]:
             for noise in study.noise or levels[:1]:
-                for point in study.bank_points():
-                    coerced = build(ManeuverBankConfig, point, "bank")
-                    try:
-                        bank = dataclasses.replace(scenario.bank, **{
-                            k: getattr(coerced, k) for k in point})
-                    except ValueError as error:
-                        raise ConfigError(f"{path}: bank {point}: {error}") from error
-                    at = dataclasses.replace(scenario, bank=bank)
+                for at, bank_tags in variants:
                     tags = (("scenario", scenario.scenario), ("setting", setting),
-                            ("noise", noise), *((f"bank.{k}", _tag(v)) for k, v in point.items()))
+                            ("noise", noise), *bank_tags)
                     for policy in study.policies:
                         for seed in range(study.seeds):
                             grid.append(SweepCell(tags, planning.PlanCell(
