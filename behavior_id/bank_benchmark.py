@@ -22,10 +22,10 @@ import pandas as pd
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
 from behavior_id.atomic_io import write_csv
+from behavior_id.core.bank_recipes import maneuver_models
 from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.kalman import predict_kernel, update_kernel
 from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import N_PARAMS, MotionModel

@@ -40,7 +40,7 @@ def run_soak(minutes: float, vehicles: int, sensor_range: float, out_dir: str | 
 
     Returns:
         One row per ``sample_s``: ``minute`` (simulated), ``rss_mib``, ``peak_rss_mib``, ``tracks``,
-        ``vehicles_known`` (ids the observer holds), ``noise_walks``, ``frames``,
+        ``vehicles_known`` (ids the observer holds), ``noise_walks``,
         ``vehicles_seen`` (ids given so far), ``removed``, ``spawned``, ``ego_crashes`` and
         ``wall_s``.
     """

@@ -5,13 +5,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from behavior_id.core.bank_recipes import lane_target_models, maneuver_models
 from behavior_id.core.collision_probability import rectangle_probability
-from behavior_id.core.maneuver_bank import (
-    LaneChangeShape,
-    ManeuverBankConfig,
-    lane_target_models,
-    maneuver_models,
-)
+from behavior_id.core.lane_map import LaneMap
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.pair_risk import RiskAssessor, RiskSettings
 from behavior_id.core.risk_metrics import distance_to_collision, time_to_collision, time_to_react
@@ -112,7 +109,8 @@ def test_a_zero_negative_or_non_finite_dt_is_the_documented_error(dt):
 def test_tracked_banks_with_vehicles_coming_and_going_keep_the_invariants(steps, variant):
     """Arbitrary ids appearing and vanishing, at arbitrary positions, for every variant; the
     pair risk on top keeps its probabilities in [0, 1]."""
-    tracked = ManeuverBankConfig().build(variant, 0.1, 3.7, LaneChangeShape(), 0.05)
+    tracked = ManeuverBankConfig().build(variant, 0.1, LaneMap.straight([0.0], 3.7),
+                                         LaneChangeShape(), 0.05)
     assessor = RiskAssessor(RiskSettings(), 3.7, -3.7 * np.arange(3), 1.7, 2.3)
     for seen in steps:
         by_id = {vid: (x, y) for vid, x, y in seen}  # one measurement per id

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
+from behavior_id.core.bank_recipes import maneuver_models
 from behavior_id.core.imm import IMMBank, mix, transition_matrix
-from behavior_id.core.maneuver_bank import maneuver_models
 from behavior_id.core.mmae_bank import MMAEBank
 
 DT = 0.1

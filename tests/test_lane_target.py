@@ -8,14 +8,12 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from behavior_id.core import kalman
+from behavior_id.core import kalman, motion_model
+from behavior_id.core.bank_recipes import lane_target_models
+from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.lane_reference import LaneReference
 from behavior_id.core.lane_target import LaneTarget, fit_gains
-from behavior_id.core.maneuver_bank import (
-    LaneChangeShape,
-    ManeuverBankConfig,
-    lane_target_models,
-)
+from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.mixture import combine
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.synthetic_truth import simulate
@@ -67,6 +65,64 @@ def test_jacobian_matches_central_difference(seed):
     np.testing.assert_allclose(model.jacobian(x, dt), jac, rtol=0, atol=1e-7)
 
 
+def bent_params(rng, target: str) -> tuple[np.ndarray, float, float]:
+    """Packed parameters of a lane-target model whose target lane bends: slope g, bend b."""
+    params = random_model(rng, target).params.copy()
+    g, b = float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.01, 0.01))
+    params[7], params[8] = g, b
+    return params, g, b
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_bending_target_lane_adds_its_slope_and_bend_closed_form(seed):
+    """vy' = vy + T (k_y (y_t - y) - k_v (vy - g vx) + b vx^2), and x, vx, y as before."""
+    rng = np.random.default_rng(seed)
+    params, g, b = bent_params(rng, ["straight", "left", "right"][seed % 3])
+    _, amplitude, _, centre, k_y, k_v = params[:6]
+    dt = float(rng.choice([0.04, 0.1]))
+    states = rng.uniform(-20, 30, (25, 4))
+    x, vx, y, vy = states.T
+    want = np.column_stack([x + vx * dt, vx, y + vy * dt,
+                            vy + dt * (k_y * (centre + amplitude - y) - k_v * (vy - g * vx)
+                                       + b * vx ** 2)])
+    np.testing.assert_allclose(motion_model.transition(states, params, dt), want, rtol=0,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_bending_target_lanes_jacobian_matches_central_difference(seed):
+    rng = np.random.default_rng(seed)
+    params, _, _ = bent_params(rng, ["straight", "left", "right"][seed % 3])
+    for x in rng.uniform(-10, 30, (5, 4)):
+        jac = np.empty((4, 4))
+        for j in range(4):
+            h = np.zeros(4)
+            h[j] = 1e-6 * max(1.0, abs(x[j]))
+            jac[:, j] = (motion_model.transition(x + h, params, 0.1)
+                         - motion_model.transition(x - h, params, 0.1)) / (2 * h[j])
+        np.testing.assert_allclose(motion_model.jacobian(x, params, 0.1), jac, rtol=0,
+                                   atol=1e-7)
+
+
+def test_a_vehicle_holding_a_bending_lanes_centre_is_what_the_model_predicts():
+    """On y_t(x) = a x^2 / 2 the model's straight step keeps a vehicle on the centre line (to
+    the Euler step's O(T^2)), where the model without slope and bend falls behind."""
+    a, vx, dt = 2e-3, 20.0, 0.1
+    model = LaneTarget("straight", WIDTH, 0.3, 1.0)
+    x = np.array([0.0, vx, 0.0, 0.0])
+    with_bend, without = x.copy(), x.copy()
+    for _ in range(50):
+        params = model.params.copy()
+        params[3], params[7], params[8] = a * with_bend[0] ** 2 / 2, a * with_bend[0], a
+        with_bend = motion_model.transition(with_bend, params, dt)
+        plain = model.params.copy()
+        plain[3] = a * without[0] ** 2 / 2
+        without = motion_model.transition(without, plain, dt)
+    centre = a * with_bend[0] ** 2 / 2
+    assert abs(with_bend[2] - centre) < 0.05 * centre  # the Euler step's lag, a few per cent
+    assert abs(without[2] - a * without[0] ** 2 / 2) > 0.3 * centre  # it lags far behind
+
+
 def test_targets_are_left_positive_in_the_road_frame():
     """ISO 8855: a left lane change steers towards +y, a right one towards -y."""
     x = np.array([0.0, 25.0, 0.0, 0.0])
@@ -88,11 +144,17 @@ def test_simulated_lane_change_settles_one_lane_over_without_reversing(target):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_ekf_step_equals_filterpy_linear_kalman_filter_with_input(seed):
-    """The model is affine, so the EKF is filterpy's KF with ``B u = g``."""
+@pytest.mark.parametrize("sloping", [False, True])
+def test_ekf_step_equals_filterpy_linear_kalman_filter_with_input(seed, sloping):
+    """The model is affine, so the EKF is filterpy's KF with ``B u = g``; a target lane with a
+    slope g (and no bend) keeps it affine, with ``T k_v g`` in F's vx column."""
     rng = np.random.default_rng(seed)
     model, dt = random_model(rng, ["straight", "left", "right"][seed % 3]), 0.1
     F, g = affine_form(model, dt)
+    params = model.params.copy()
+    if sloping:
+        params[7] = float(rng.uniform(-0.2, 0.2))
+        F[3, 1] = dt * model.damping * params[7]
     Q, R, P0 = (helpers.random_spd(rng, 4, 1e-2), helpers.random_spd(rng, 2, 0.05),
                 helpers.random_spd(rng, 4, 1.0))
     kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=1)
@@ -102,7 +164,7 @@ def test_ekf_step_equals_filterpy_linear_kalman_filter_with_input(seed):
     x, P = kf.x.copy(), P0.copy()
     for _ in range(40):
         z = rng.normal(0, 1, 2) + np.array([x[0], x[2]])
-        x, P = kalman.predict(x, P, model.params, Q, dt)
+        x, P = kalman.predict(x, P, params, Q, dt)
         kf.predict(u=np.array([1.0]))
         np.testing.assert_allclose(x, kf.x, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(P, kf.P, rtol=1e-10, atol=1e-10)
@@ -197,29 +259,43 @@ def test_restart_rejects_a_wrong_mask(mask):
 # -- the origin-lane rule -------------------------------------------------------------------------
 
 
+def uniform() -> LaneMap:
+    """One lane at y = 0 and virtual lanes every WIDTH beside it: lane centres at k WIDTH."""
+    return LaneMap.straight([0.0], WIDTH)
+
+
+def slots_at(centres) -> np.ndarray:
+    """Slots of the uniform map whose centres are ``centres``."""
+    return np.column_stack([np.zeros(len(centres), np.int64),
+                            np.round(np.asarray(centres) / WIDTH).astype(np.int64)])
+
+
 def rule_inputs(y, vy, centre, weights, vy_var=0.0):
     n = len(y)
     x = np.column_stack([np.zeros(n), np.full(n, 25.0), y, vy])
     P = np.broadcast_to(np.diag([1.0, 1.0, 0.01, vy_var]), (n, 4, 4)).copy()
-    centres = np.broadcast_to(np.asarray(centre, float)[:, None], (n, 3)).copy()
-    return centres, x, P, np.log(np.asarray(weights, float))
+    return slots_at(centre), x, P, np.log(np.asarray(weights, float))
 
 
-def test_birth_anchors_are_the_nearest_lane_centres():
-    rule = LaneReference(WIDTH)
+def centres_of(rule: LaneReference, slots: np.ndarray) -> np.ndarray:
+    return rule.lane_map.slot_geometry(np.zeros(len(slots)), slots[:, 0], slots[:, 1]).centre
+
+
+def test_birth_slots_are_the_nearest_lane_centres():
+    rule = LaneReference(uniform())
     x0 = np.array([[0, 25, -1.9, 0], [0, 25, -2.1, 0], [0, 25, 6.5, 0.0]])
-    np.testing.assert_array_equal(rule.birth_anchors(x0), [0.0, -4.0, 8.0])
+    np.testing.assert_array_equal(centres_of(rule, rule.birth(x0)), [0.0, -4.0, 8.0])
 
 
 def test_origin_moves_only_once_settled_past_the_boundary():
-    rule = LaneReference(WIDTH, settle_fraction=0.05)
+    rule = LaneReference(uniform(), settle_fraction=0.05)
     # left lane change from 0 towards 4: past the boundary but still moving towards it,
     # within 0.2 m of the new centre, and not yet past the boundary
     y, vy = np.array([2.5, 3.85, 1.9]), np.array([0.8, 0.1, 0.8])
     weights = np.tile([0.01, 0.98, 0.01], (3, 1))
-    centres, log_w, moved = rule.update(*rule_inputs(y, vy, [0, 0, 0], weights))
+    slots, log_w, moved = rule.update(*rule_inputs(y, vy, [0, 0, 0], weights))
     np.testing.assert_array_equal(moved, [False, True, False])
-    np.testing.assert_array_equal(centres[:, 0], [0.0, 4.0, 0.0])
+    np.testing.assert_array_equal(centres_of(rule, slots), [0.0, 4.0, 0.0])
     w = np.exp(log_w)
     np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
     np.testing.assert_allclose(w[1], [1 - 2e-3, 1e-3, 1e-3], atol=1e-12)  # handed to straight
@@ -232,7 +308,7 @@ def test_origin_moves_only_once_settled_past_the_boundary():
     (0.05, 0.0, False),    # still approaching
 ])
 def test_a_vehicle_turning_back_before_settling_has_changed_lanes(vy, vy_var, moved):
-    rule = LaneReference(WIDTH, settle_fraction=0.05, noise_margin=2.0)
+    rule = LaneReference(uniform(), settle_fraction=0.05, noise_margin=2.0)
     inputs = rule_inputs(np.array([3.6]), np.array([vy]), [0.0], [[0.01, 0.98, 0.01]], vy_var)
     assert rule.update(*inputs)[2][0] == moved
 
@@ -247,11 +323,41 @@ def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate
     bank.set_log_weights(np.log([[0.01, 0.98, 0.01], [0.98, 0.01, 0.01]]))
     assert np.ptp(bank.model_x[0], axis=0).max() > 0
     combined, kept = bank.x.copy(), bank.model_x[1].copy()
-    LaneReference(WIDTH).apply(bank)
+    rule = LaneReference(uniform())
+    slots = rule.apply(bank, slots_at([0.0, 0.0]))
+    np.testing.assert_array_equal(centres_of(rule, slots), [4.0, 0.0])
     np.testing.assert_array_equal(bank.starts, [[4.0] * 3, [0.0] * 3])
     np.testing.assert_allclose(bank.model_x[0], np.broadcast_to(combined[0], (3, 4)), atol=1e-14)
     assert bank.weights[0].argmax() == 0
     np.testing.assert_array_equal(bank.model_x[1], kept)
+
+
+def test_the_models_take_the_lane_geometry_of_their_slots_at_the_track_station():
+    """Three lanes at 0, 3.5, 7 and an on-ramp at -3.5 that bends up until s = 120 and ends
+    at s = 200: the left and right models target the neighbours' centres, slopes and bends."""
+    s = np.linspace(0.0, 200.0, 401)
+    ramp_centre = np.where(s < 100, -7.0, np.where(s < 120, -7.0 + 0.01 * (s - 100) ** 2,
+                                                   -3.0))
+    from behavior_id.core.lane_map import Lane
+    from behavior_id.core.reference_path import ReferencePath
+
+    lanes = LaneMap(ReferencePath(np.array([[0.0, 0.0], [1e3, 0.0]])),
+                    [*LaneMap.straight([0.0, 3.5, 7.0], 3.5).lanes,
+                     Lane(9, s, ramp_centre, np.full(len(s), 3.5), end=200.0)])
+    rule = LaneReference(lanes)
+    x = np.array([[110.0, 20.0, -6.0, 0.0], [110.0, 20.0, 0.2, 0.0], [300.0, 20.0, 7.1, 0.0]])
+    slots = rule.birth(x)
+    np.testing.assert_array_equal(lanes.lane_ids[slots[:, 0]], [9, 0, 2])
+    geometry = rule.geometry(x, slots, (0, 1, -1))
+    # track 0 in the ramp at s = 110: centre -6, slope 0.2, bend 0.02; left neighbour lane 0
+    np.testing.assert_allclose(geometry[0, 0], [-6.0, 0.0, 0.2, 0.02], atol=1e-9)
+    np.testing.assert_allclose(geometry[0, 1], [-6.0, 6.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(geometry[0, 2], [-6.0, -3.5, 0.2, 0.02], atol=1e-9)  # virtual
+    # track 1 in lane 0: its right neighbour is the ramp, which bends there
+    np.testing.assert_allclose(geometry[1, 2], [0.0, -6.0, 0.2, 0.02], atol=1e-9)
+    # track 2 beyond the ramp's end, in the leftmost lane: a virtual lane to its left
+    np.testing.assert_allclose(geometry[2, 1], [7.0, 3.5, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(geometry[2, 2], [7.0, -3.5, 0.0, 0.0], atol=1e-9)
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
@@ -262,7 +368,7 @@ def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate
 ])
 def test_rule_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        LaneReference(WIDTH, **kwargs)
+        LaneReference(uniform(), **kwargs)
 
 
 # -- the bank variant -----------------------------------------------------------------------------
@@ -270,7 +376,7 @@ def test_rule_rejects_bad_values(kwargs, message):
 
 def test_lane_target_variant_is_built_from_the_calibrated_shape_and_anchored_at_lanes():
     config = ManeuverBankConfig(damping=0.9)
-    tracked = config.build("lane_target", 0.1, WIDTH, LaneChangeShape(80.0, 0.3, 1.2), 0.05)
+    tracked = config.build("lane_target", 0.1, uniform(), LaneChangeShape(80.0, 0.3, 1.2), 0.05)
     tracked.update(np.array([7, 9]), np.array([[10.0, -4.3], [30.0, 1.7]]))
     params = tracked.bank.model_params
     np.testing.assert_array_equal(params[:, :, 4], 0.3)  # calibrated stiffness
@@ -296,7 +402,7 @@ def test_dormant_filters_restart_every_step_when_asked():
     bank = three_track_bank(rng)
     bank.set_log_weights(np.log([[0.95, 0.04, 0.01], [0.5, 0.3, 0.2], [0.02, 0.97, 0.01]]))
     before, combined = bank.model_x.copy(), bank.x.copy()
-    LaneReference(WIDTH, dormant_weight=0.05).apply(bank)
+    LaneReference(uniform(), dormant_weight=0.05).apply(bank, np.zeros((3, 2), np.int64))
     dormant = np.array([[False, True, True], [False] * 3, [True, False, True]])
     for i, j in np.ndindex(3, 3):
         want = combined[i] if dormant[i, j] else before[i, j]

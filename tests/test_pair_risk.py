@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.maneuver_bank import lane_target_models
+from behavior_id.core.bank_recipes import lane_target_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.pair_risk import RiskSettings, assess
 from behavior_id.core.prediction import predict_bank
@@ -87,11 +87,13 @@ def test_settings_reject_bad_values(kwargs, message):
 
 
 def test_nis_windows_follow_tracks_by_id_as_they_come_and_go():
+    from behavior_id.core.lane_map import LaneMap
     from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
     from behavior_id.core.pair_risk import RiskAssessor
 
     settings = RiskSettings(step=0.5, nis_window=3)
-    tracked = ManeuverBankConfig().build("lane_target", DT, WIDTH, LaneChangeShape(), 0.05)
+    tracked = ManeuverBankConfig().build("lane_target", DT, LaneMap.straight([0.0], WIDTH),
+                                         LaneChangeShape(), 0.05)
     assessor = RiskAssessor(settings, WIDTH, LANES, K_Y, K_V)
     rng = np.random.default_rng(0)
     seen = {}  # id -> list of NIS rows, the reference

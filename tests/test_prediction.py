@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
+from behavior_id.core.bank_recipes import lane_target_models
 from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.maneuver_bank import lane_target_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.prediction import predict_bank, predict_constant_velocity, propagate
 

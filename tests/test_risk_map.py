@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from behavior_id.core.bank_recipes import lane_target_models
 from behavior_id.core.collision_probability import rectangle_probability
-from behavior_id.core.maneuver_bank import lane_target_models
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.prediction import predict_bank
 from behavior_id.core.risk_map import (

@@ -1,14 +1,12 @@
-"""Long runs keep flat state: weak vehicle ids, forgotten noise walks and frames."""
+"""Long runs keep flat state: weak vehicle ids and forgotten noise walks."""
 
 from __future__ import annotations
 
 import gc
 
 import numpy as np
-import pytest
 
-from behavior_id.adapters.road_frame import RoadFrame
-from behavior_id.adapters.traffic_recording import VehicleIds, make_env
+from behavior_id.adapters.traffic_recording import VehicleIds
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.soak_benchmark import run_soak
 
@@ -45,18 +43,6 @@ def test_forgetting_drops_exactly_the_vehicles_not_kept():
     np.testing.assert_allclose(again[0], steps2[0], atol=1e-15)
     np.testing.assert_allclose(again[1:], steps1[1:] + steps2[1:], atol=1e-15)
 
-    env = make_env("highway-v0", {"vehicles_count": 3})
-    env.reset(seed=0)
-    frame, vehicles = RoadFrame(env.unwrapped.road.network), env.unwrapped.road.vehicles
-    for vid, vehicle in enumerate(vehicles):
-        frame.coordinates(vid, vehicle)
-    frame.forget(np.array([0, 2]))
-    assert len(frame) == 2
-    frame.world(0, 1.0, 0.0)
-    with pytest.raises(KeyError):
-        frame.world(1, 1.0, 0.0)
-    env.close()
-
 
 def test_a_soak_run_with_traffic_coming_and_going_keeps_bounded_state():
     """Half a simulated minute, 60 m sensor: many vehicles pass, the observer's state stays
@@ -68,6 +54,6 @@ def test_a_soak_run_with_traffic_coming_and_going_keeps_bounded_state():
     assert last["removed"] > 0 and last["spawned"] > 0
     assert last["vehicles_seen"] > vehicles + 1  # new vehicles came: the traffic was renewed
     assert (table["vehicles_known"] <= vehicles + 1 + 10).all()  # live ones only
-    for column in ("noise_walks", "frames", "tracks"):
+    for column in ("noise_walks", "tracks"):
         assert (table[column] <= table["vehicles_known"]).all(), column
     assert table["rss_mib"].gt(0).all()

@@ -1,5 +1,7 @@
 """The highway-env adapter, the observer wrapper and the traffic runner, on real traffic."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -30,11 +32,16 @@ def highway_rows() -> pd.DataFrame:
 
 
 def test_road_frame_is_iso_8855(highway_rows):
-    """highway-env's lane k lies at world y = 4k (y right); in the road frame it is y = -4k."""
+    """highway-env's lane k lies at world y = 4k (y right); in the road frame it is y = -4k.
+
+    The recorded world frame is ISO 8855 too (highway-env's y flipped), and on a straight road
+    the road frame is that world frame exactly.
+    """
     rows = highway_rows
     centred = rows[(rows["side"] == 0) & (rows["target_offset"].abs() < 0.05)]
     np.testing.assert_allclose(centred["y"], -4.0 * centred["lane"], atol=0.06)
-    np.testing.assert_allclose(centred["y"], -centred["world_y"], atol=1e-9)
+    np.testing.assert_array_equal(rows["y"], rows["world_y"])
+    np.testing.assert_array_equal(rows["x"], rows["world_x"])
 
 
 def test_right_lane_change_moves_towards_minus_y(highway_rows):
@@ -54,18 +61,26 @@ def test_right_lane_change_moves_towards_minus_y(highway_rows):
 
 def test_two_way_road_shares_one_frame_and_oncoming_traffic_drives_at_negative_vx():
     """two-way-v0: lane 0 (world y = 0) carries oncoming traffic, the ego drives at y = 4."""
-    from behavior_id.adapters.road_frame import RoadFrame, direction, lane_truth, velocity
+    from behavior_id.adapters.highway_lanes import (
+        direction,
+        ego_velocity,
+        lane_map,
+        lane_truth,
+        world_iso,
+    )
 
     env = gym.make("two-way-v0", config=FAST)
     env.reset(seed=0)
     road = env.unwrapped.road
-    frame = RoadFrame(road.network)
+    lanes = lane_map(road.network)
+    assert sorted((lane.centre[0], lane.direction) for lane in lanes.lanes) == [
+        (-4.0, 1), (0.0, -1), (0.0, 1)]
     seen = set()
-    for i, vehicle in enumerate(road.vehicles):
-        x, y = frame.coordinates(i, vehicle)
+    for vehicle in road.vehicles:
+        x, y = lanes.to_road(world_iso(vehicle.position)[None])[0]
         np.testing.assert_allclose([x, y], [vehicle.position[0], -vehicle.position[1]],
                                    atol=1e-9)
-        vx, _ = velocity(road.network, vehicle)
+        vx, _ = ego_velocity(lanes, vehicle)
         sign = direction(road.network, vehicle)
         assert sign == (-1 if vehicle.lane_index[:2] == ("b", "a") else 1)
         np.testing.assert_allclose(vx, sign * vehicle.speed, rtol=1e-12)
@@ -270,3 +285,50 @@ def test_position_error_counts_the_rows_after_each_tracks_warm_up():
     np.testing.assert_allclose(np.sqrt(counts["position_sq_err"] / counts["position_n"]), 0.5,
                                rtol=1e-12)
     assert counts["alarms"] == 0
+
+
+def test_a_scenario_whose_variants_omit_lane_target_runs_as_the_user_runs_it(tmp_path):
+    """No lane_target among the variants: its main variant is the last one (it was a
+    ``KeyError: 'step'``); ``behavior-id run`` as a process."""
+    path = tmp_path / "paper_only.toml"
+    path.write_text(SMALL.replace("duration = 8.0", "duration = 3.0").replace(
+        "length = 25.0", 'length = 25.0\nvariants = ["paper", "floor"]'))
+    done = subprocess.run([sys.executable, "-m", "behavior_id.cli", "run", str(path), "--out",
+                           str(tmp_path / "o"), "--no-progress"], capture_output=True,
+                          text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(tmp_path / "o" / "summary.csv")
+    assert set(summary["variant"]) == {"paper", "floor"}
+    assert len(pd.read_csv(tmp_path / "o" / "tracks.csv")) > 0  # the main variant's, floor's
+
+
+def test_a_named_main_variant_must_be_among_the_variants(tmp_path, capsys):
+    path = tmp_path / "bad_main.toml"
+    path.write_text(SMALL.replace("length = 25.0", 'length = 25.0\nvariants = ["paper"]\n'
+                                                   'main = "lane_target"'))
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert "main = 'lane_target' must be one of variants ['paper']" in capsys.readouterr().err
+
+
+def test_merge_lane_map_has_the_ramp_bend_into_the_main_road():
+    """merge-v0: the reference is the main road (the road frame is highway-env's (x, -y)); the
+    on-ramp is one lane from y = -14.5 through the S-curve to y = -8, ending at x = 310."""
+    from behavior_id.adapters.highway_lanes import lane_map
+
+    env = gym.make("merge-v0")
+    env.reset(seed=0)
+    lanes = lane_map(env.unwrapped.road.network)
+    np.testing.assert_array_equal(lanes.reference.points, [[0.0, 0.0], [230.0, 0.0],
+                                                           [310.0, 0.0], [460.0, 0.0]])
+    constant = sorted(lane.centre[0] for lane in lanes.lanes if lane.constant)
+    assert constant == [-4.0, 0.0]
+    ramp = next(lane for lane in lanes.lanes if not lane.constant)
+    assert ramp.end == 310.0
+    s = np.array([100.0, 150.0, 190.0, 230.0, 300.0])
+    centre, _, slope, bend = ramp.at(s)
+    np.testing.assert_allclose(centre, [-14.5, -14.5, -11.25, -8.0, -8.0], atol=2e-3)
+    # the sine's slope peaks mid-curve: A pi / L = 3.25 pi / 80
+    np.testing.assert_allclose(slope[2], 3.25 * np.pi / 80, rtol=1e-3)
+    # it curves up (to the left) into the curve, down out of it
+    assert abs(bend[2]) < 1e-3 and bend[1] > 0 and np.all(slope[[0, 4]] == 0)
+    env.close()

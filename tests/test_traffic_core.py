@@ -9,6 +9,7 @@ import pytest
 from behavior_id.core.detection import detection_time
 from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.lane_anchoring import LaneAnchoring
+from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.mmae_bank import MMAEBank
@@ -849,10 +850,10 @@ def test_an_imm_tracked_bank_with_pi_identity_is_the_classic_one_and_mixing_chan
 
 @pytest.mark.parametrize("variant", ["imm", "lane_target_imm"])
 def test_the_imm_variants_build_imm_banks_without_a_floor(variant):
-    config = ManeuverBankConfig(imm_stay=0.95)
-    tb = config.build(variant, DT, 4.0, LaneChangeShape(), 0.05)
+    config = ManeuverBankConfig(imm_sojourn=2.0)
+    tb = config.build(variant, DT, LaneMap.straight([0.0], 4.0), LaneChangeShape(), 0.05)
     assert isinstance(tb.bank, IMMBank)
     assert tb.bank.weight_floor == 0.0
-    np.testing.assert_allclose(np.diag(tb.bank.transition), 0.95, rtol=1e-15)
-    with pytest.raises(ValueError, match=r"stay must be in \(0, 1\].*got 0"):
-        ManeuverBankConfig(imm_stay=0.0)
+    np.testing.assert_allclose(np.diag(tb.bank.transition), 1 - DT / 2.0, rtol=1e-15)
+    with pytest.raises(ValueError, match=r"imm_sojourn must be > 0; got 0\.0"):
+        ManeuverBankConfig(imm_sojourn=0.0)

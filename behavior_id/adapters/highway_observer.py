@@ -1,9 +1,11 @@
 """A gymnasium wrapper that identifies the maneuvers of every vehicle around the ego.
 
-At every step the observer reads the vehicles within the sensor range, converts their positions
-to the ISO 8855 road frame (:mod:`.road_frame`), adds measurement noise drawn from its own
-generator (seeded from the reset seed, never ``env.np_random``, so the same seed gives the same
-traffic at every noise level), and steps one batched maneuver bank for all tracked vehicles.
+At every step the observer reads the vehicles within the sensor range, projects their positions
+into the ISO 8855 road frame of the road's lane map (:mod:`.highway_lanes`), and takes the
+testbed's one step path (:class:`~behavior_id.core.traffic_identifier.TrafficIdentifier`):
+measurement noise drawn from its own generator (seeded from the reset seed, never
+``env.np_random``, so the same seed gives the same traffic at every noise level), then one
+batched maneuver bank for all tracked vehicles.
 ``info["tracks"]`` is a table with one row per tracked vehicle (:data:`TRACK_COLUMNS`): its
 stable id, its estimate in the road frame and in highway-env's world coordinates, and its
 maneuver probabilities. With ``risk`` settings, the observer also assesses the ego against every
@@ -24,14 +26,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from behavior_id.adapters.road_frame import RoadFrame, lane_truth, velocity
+from behavior_id.adapters.highway_lanes import ego_velocity, lane_map, lane_truth, world_iso
 from behavior_id.adapters.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
+from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
 from behavior_id.core.risk_map import ACTIONS, action_of_side
 from behavior_id.core.tracked_bank import TrackedBank
+from behavior_id.core.traffic_identifier import TrafficIdentifier
 
 #: Columns of ``info["tracks"]``: road frame [m, m/s] (y left), world [m] (highway-env's, y right).
 TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "world_x", "world_y", "p_straight",
@@ -53,7 +57,7 @@ class ManeuverObserver(gym.Wrapper):
         sensor_range: Sensor range around the ego vehicle [m].
         shape: Lane-change shape of the traffic (length, lateral gains; see ``behavior-id
             calibrate``); the default is highway-env's default controller.
-        bank: Bank settings; the observer runs its last variant.
+        bank: Bank settings; the observer runs its main variant.
         risk: Risk settings; ``None`` (the default) skips the risk assessment.
 
     Raises:
@@ -82,6 +86,9 @@ class ManeuverObserver(gym.Wrapper):
         self.bank_config = bank if bank is not None else ManeuverBankConfig()
         self.risk_settings = risk
         self.tracks: TrackedBank | None = None
+        #: The road's lane map (made at every reset).
+        self.lane_map: LaneMap | None = None
+        self._identifier: TrafficIdentifier | None = None
         self.assessor: RiskAssessor | None = None
         #: The ego's road-frame state ``(x, vx, y, vy)`` at the latest step.
         self.ego_state = np.zeros(4)
@@ -96,13 +103,13 @@ class ManeuverObserver(gym.Wrapper):
         return self._ids.of(vehicle)
 
     def kept(self) -> dict[str, int]:
-        """What the observer holds per vehicle: tracks, vehicle ids, noise walks, frames.
+        """What the observer holds per vehicle: tracks, vehicle ids, noise walks.
 
         Bounded by the vehicles on the road, however long the run: see :data:`FORGET_EVERY`.
         """
         return {"tracks": 0 if self.tracks is None else self.tracks.bank.n_tracks,
                 "vehicles_known": len(self._ids), "vehicles_seen": self._ids.issued,
-                "noise_walks": len(self._noise), "frames": len(self._frame)}
+                "noise_walks": len(self._noise)}
 
     @property
     def dt(self) -> float:
@@ -121,7 +128,7 @@ class ManeuverObserver(gym.Wrapper):
             self.before_observing()  # e.g. place scripted vehicles before the first look
             obs = self.env.unwrapped.observation_type.observe()  # highway-env's, with them
         road = self.env.unwrapped.road
-        self._frame, self._ids = RoadFrame(road.network), VehicleIds()
+        self.lane_map, self._ids = lane_map(road.network), VehicleIds()
         for vehicle in road.vehicles:
             self._ids.of(vehicle)
         if seed is not None:
@@ -131,15 +138,14 @@ class ManeuverObserver(gym.Wrapper):
             rng = np.random.default_rng(self._seeds.spawn(1)[0])
         self._noise = MeasurementNoise(self.noise_model, rng)
         self._steps = 0
-        lane_width = float(road.network.lanes_list()[0].width)
-        self.tracks = self.bank_config.build(self.bank_config.variants[-1], self.dt, lane_width,
-                                             self.shape, self.noise_model.white_std)
+        self._identifier = TrafficIdentifier(self.bank_config, self.lane_map, self.dt,
+                                             self.shape, self._noise,
+                                             [self.bank_config.main_variant])
+        self.tracks = self._identifier.main
         if self.risk_settings is not None:
-            lanes = max(len(lanes) for ends in road.network.graph.values()
-                        for lanes in ends.values())
             shape = self.bank_config.shape(self.shape)
-            self.assessor = RiskAssessor(self.risk_settings, lane_width,
-                                         -lane_width * np.arange(lanes), shape.stiffness,
+            self.assessor = RiskAssessor(self.risk_settings, self.lane_map.typical_width,
+                                         self.lane_map.travel_centres(0.0), shape.stiffness,
                                          shape.damping)
         info.update(self._observe())
         return obs, info
@@ -156,27 +162,25 @@ class ManeuverObserver(gym.Wrapper):
         env = self.env.unwrapped
         self._steps += 1
         if self._steps % FORGET_EVERY == 0:  # vehicles removed from the road: drop their state
-            alive = self._ids.alive()
-            self._noise.forget(alive)
-            self._frame.forget(alive)
-        snapshot = observe(env, self._frame, self._ids, self.sensor_range, truth=False)
-        z = self._noise.measure(snapshot.ids, snapshot.xy, self.dt)
-        self.tracks.update(snapshot.ids, z, snapshot.direction)
+            self._noise.forget(self._ids.alive())
+        snapshot = observe(env, self._ids, self.sensor_range, truth=False)
+        self._identifier.step(snapshot.ids, self.lane_map.to_road(snapshot.world_xy),
+                              snapshot.direction)
         bank = self.tracks.bank
         ids = self.tracks.ids
-        world = np.array([self._frame.world(vid, x, y) for vid, x, y in
-                          zip(ids.tolist(), bank.x[:, 0].tolist(), bank.x[:, 2].tolist(),
-                              strict=True)]).reshape(len(ids), 2)
+        world = self.lane_map.to_world(bank.x[:, [0, 2]])  # ISO; highway-env's y points right
         # copies: the bank's arrays change in place at the next step
-        columns = [ids.copy(), *bank.x.T.copy(), *world.T, *bank.weights.T.copy()]
+        columns = [ids.copy(), *bank.x.T.copy(), world[:, 0], -world[:, 1],
+                   *bank.weights.T.copy()]
         table = dict(zip(TRACK_COLUMNS, columns, strict=True))
         out: dict[str, Any] = {}
         ego = env.vehicle
-        x, y = self._frame.coordinates(self._ids.of(ego), ego)
-        vx, vy = velocity(env.road.network, ego)
+        x, y = self.lane_map.to_road(world_iso(ego.position)[None])[0]
+        vx, vy = ego_velocity(self.lane_map, ego)
         self.ego_state = np.array([x, vx, y, vy])
         if self.assessor is not None:
             action = action_of_side(lane_truth(env.road.network, ego)[2])
+            self.assessor.lane_centres = self.lane_map.travel_centres(x)
             risk = self.risk = self.assessor.step(ids, bank, self.ego_state, action)
             table.update(zip(RISK_COLUMNS, (
                 risk.p_collision, risk.time_to_conflict, risk.ttc, risk.time_to_react,
@@ -189,3 +193,4 @@ class ManeuverObserver(gym.Wrapper):
                 risk.map_expectation.astype(object)), strict=True))
         out["tracks"] = table
         return out
+

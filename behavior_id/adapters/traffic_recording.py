@@ -1,8 +1,10 @@
-"""Observation of highway-env traffic: stable ids, road-frame positions and lane truth.
+"""Observation of highway-env traffic: stable ids, world positions and lane truth.
 
-:func:`observe` reads every vehicle within the sensor range of the ego vehicle once per step; it
-is shared by the gymnasium observer (online) and :func:`record_episode` (offline, so that one
-simulated episode can feed banks at every noise level and setting).
+:func:`observe` reads every vehicle within the sensor range of the ego vehicle once per step,
+in the ISO 8855 world frame (:func:`~behavior_id.adapters.highway_lanes.world_iso`); it is
+shared by the gymnasium observer (online) and :func:`record_episode` (offline, so that one
+simulated episode can feed banks at every noise level and setting). Both project the positions
+into the road frame with the road's lane map (:mod:`.highway_lanes`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,15 @@ import highway_env  # noqa: F401 - registers the highway-env environments
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
-from behavior_id.adapters.road_frame import RoadFrame, direction, lane_truth, velocity
+from behavior_id.adapters.highway_lanes import (
+    direction,
+    ego_velocity,
+    lane_map,
+    lane_truth,
+    world_iso,
+)
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
+from behavior_id.core.lane_map import LaneMap
 
 TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed", "crashed")
 
@@ -65,27 +74,24 @@ class Snapshot:
 
     Attributes:
         ids: Stable ids ``(k,)``.
-        xy: True road-frame positions ``(k, 2)`` [m], y to the left.
+        world_xy: True ISO 8855 world positions ``(k, 2)`` [m] (highway-env's with ``y``
+            flipped).
         truth: Lane truth per vehicle, arrays ``(k,)`` keyed by :data:`TRUTH_FIELDS`.
-        world_xy: highway-env world positions ``(k, 2)`` [m] (its y points right).
         direction: +1 where a vehicle's lane runs in the road's direction, -1 for oncoming
             lanes ``(k,)``: what the ego's map says, the prior sign of a new track's ``vx``.
     """
 
     ids: np.ndarray
-    xy: np.ndarray
-    truth: dict[str, np.ndarray]
     world_xy: np.ndarray
+    truth: dict[str, np.ndarray]
     direction: np.ndarray
 
 
-def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float,
-            truth: bool = True) -> Snapshot:
+def observe(env: Any, ids: VehicleIds, sensor_range: float, truth: bool = True) -> Snapshot:
     """Read every vehicle within ``sensor_range`` [m] of the ego vehicle.
 
     Args:
         env: The unwrapped highway-env environment.
-        frame: The road frame of its road.
         ids: The episode's vehicle ids.
         sensor_range: Sensor range [m], Euclidean, around the ego vehicle.
         truth: Whether to read the lane truth too (for scoring; an online observer does not
@@ -101,34 +107,33 @@ def observe(env: Any, frame: RoadFrame, ids: VehicleIds, sensor_range: float,
         if vehicle is ego or math.hypot(vehicle.position[0] - ex,
                                         vehicle.position[1] - ey) > sensor_range:
             continue
-        vid = ids.of(vehicle)
-        row = (vid, *frame.coordinates(vid, vehicle), *vehicle.position,
+        row = (ids.of(vehicle), float(vehicle.position[0]), -float(vehicle.position[1]),
                direction(network, vehicle))
         if truth:
             row += (*lane_truth(network, vehicle), float(vehicle.speed),
                     float(vehicle.crashed))
         rows.append(row)
     rows.sort(key=lambda row: row[0])
-    width = 6 + len(TRUTH_FIELDS) if truth else 6
+    width = 4 + len(TRUTH_FIELDS) if truth else 4
     table = np.array(rows, dtype=np.float64).reshape(len(rows), width)
     fields: dict[str, np.ndarray] = {}
     if truth:
-        fields = {name: table[:, 6 + i] for i, name in enumerate(TRUTH_FIELDS)}
+        fields = {name: table[:, 4 + i] for i, name in enumerate(TRUTH_FIELDS)}
         for name in ("lane", "target", "side"):
             fields[name] = fields[name].astype(np.int64)
         fields["crashed"] = fields["crashed"].astype(bool)
-    return Snapshot(ids=table[:, 0].astype(np.int64), xy=table[:, 1:3], truth=fields,
-                    world_xy=table[:, 3:5], direction=table[:, 5].astype(np.int64))
+    return Snapshot(ids=table[:, 0].astype(np.int64), world_xy=table[:, 1:3], truth=fields,
+                    direction=table[:, 3].astype(np.int64))
 
 
-def ego_row(env: Any, frame: RoadFrame, ids: VehicleIds) -> tuple[float, ...]:
+def ego_row(env: Any, lanes: LaneMap, ids: VehicleIds) -> tuple[float, ...]:
     """The ego's own state, in the road frame and without noise (the ego knows itself).
 
     ``(id, x, y, vx, vy, lane, target, side, target_offset, speed, crashed)``.
     """
     ego = env.vehicle
-    vid = ids.of(ego)
-    return (vid, *frame.coordinates(vid, ego), *velocity(env.road.network, ego),
+    x, y = lanes.to_road(world_iso(ego.position)[None])[0]
+    return (ids.of(ego), float(x), float(y), *ego_velocity(lanes, ego),
             *lane_truth(env.road.network, ego), float(ego.speed), float(ego.crashed))
 
 
@@ -182,7 +187,7 @@ def ego_drives_itself(env: Any) -> None:
 
 def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
                    actors: Sequence[Any] = (), ego_drives: bool = True
-                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], LaneMap]:
     """Run one episode and record what the ego's sensor sees, and the ego itself.
 
     The ego is only the sensor's carrier here. By default it drives itself with highway-env's
@@ -199,10 +204,10 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
         ego_drives: Whether the ego drives itself (IDM/MOBIL) or idles.
 
     Returns:
-        Long-format arrays: ``step``, ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y``,
-        ``direction`` and the :data:`TRUTH_FIELDS`, one row per step and vehicle in range; and
-        the ego's own arrays, one row per step: ``step``, ``vehicle``, ``x``, ``y``, ``vx``,
-        ``vy`` and the truth fields.
+        Long-format arrays: ``step``, ``vehicle``, ``x``, ``y`` (road frame), ``world_x``,
+        ``world_y`` (ISO 8855 world frame), ``direction`` and the :data:`TRUTH_FIELDS`, one row
+        per step and vehicle in range; the ego's own arrays, one row per step: ``step``,
+        ``vehicle``, ``x``, ``y``, ``vx``, ``vy`` and the truth fields; and the road's lane map.
     """
     env.reset(seed=seed)
     unwrapped = env.unwrapped
@@ -210,25 +215,24 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
         ego_drives_itself(unwrapped)
     scripted = place_actors(unwrapped, actors)
     dt = 1.0 / float(unwrapped.config["policy_frequency"])
-    frame, ids = RoadFrame(unwrapped.road.network), VehicleIds()
+    lanes, ids = lane_map(unwrapped.road.network), VehicleIds()
     for vehicle in unwrapped.road.vehicles:
         ids.of(vehicle)
-    snapshots = [observe(unwrapped, frame, ids, sensor_range)]
-    egos = [ego_row(unwrapped, frame, ids)]
+    snapshots = [observe(unwrapped, ids, sensor_range)]
+    egos = [ego_row(unwrapped, lanes, ids)]
     for k in range(steps):
         trigger_actors(unwrapped, actors, scripted, k * dt)
         # the IDM ego acts on its own; the meta-action ego keeps its targets on None (IDLE)
         _, _, terminated, truncated, _ = env.step(None)
-        snapshots.append(observe(unwrapped, frame, ids, sensor_range))
-        egos.append(ego_row(unwrapped, frame, ids))
+        snapshots.append(observe(unwrapped, ids, sensor_range))
+        egos.append(ego_row(unwrapped, lanes, ids))
         if terminated or truncated:
             break
+    world = np.concatenate([s.world_xy for s in snapshots])
+    road = lanes.to_road(world)
     out = {"step": np.concatenate([np.full(len(s.ids), k) for k, s in enumerate(snapshots)]),
            "vehicle": np.concatenate([s.ids for s in snapshots]),
-           "x": np.concatenate([s.xy[:, 0] for s in snapshots]),
-           "y": np.concatenate([s.xy[:, 1] for s in snapshots]),
-           "world_x": np.concatenate([s.world_xy[:, 0] for s in snapshots]),
-           "world_y": np.concatenate([s.world_xy[:, 1] for s in snapshots]),
+           "x": road[:, 0], "y": road[:, 1], "world_x": world[:, 0], "world_y": world[:, 1],
            "direction": np.concatenate([s.direction for s in snapshots])}
     for name in TRUTH_FIELDS:
         out[name] = np.concatenate([s.truth[name] for s in snapshots])
@@ -237,4 +241,4 @@ def record_episode(env: gym.Env, seed: int, steps: int, sensor_range: float,
            "x": ego[:, 1], "y": ego[:, 2], "vx": ego[:, 3], "vy": ego[:, 4],
            **{name: ego[:, 5 + i] for i, name in enumerate(TRUTH_FIELDS)}}
     own["crashed"] = own["crashed"].astype(bool)
-    return out, own
+    return out, own, lanes

@@ -23,5 +23,5 @@ class ConstantVelocity(MotionModel):
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(CARRY, 0, 1, 0, 0, 0, 0)``; the others are unused."""
-        return np.array([CARRY, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+        """Packed parameters ``(CARRY, 0, 1, 0, 0, 0, 0, 0, 0)``; the others are unused."""
+        return np.array([CARRY, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])

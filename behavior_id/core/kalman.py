@@ -45,7 +45,7 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     (its upper triangle is read) and ``Q`` is symmetrised.
 
     Args:
-        x, P, p: (N, 4), (N, 4, 4), (N, 7).
+        x, P, p: (N, 4), (N, 4, 4), (N, 9).
         Q: (K, 4, 4); filter i uses ``Q[i % K]``.
         dt: Sampling time [s].
         x_out, P_out: Outputs (N, 4), (N, 4, 4); must not alias the inputs.
@@ -55,13 +55,16 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
     for i in range(x.shape[0]):
         q = q + 1 if q + 1 < n_q else 0  # q = i % n_q, without an integer division
         mode, amp, length, start, k_y, k_v = p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5]
+        slope, bend = p[i, 7], p[i, 8]
         px, vx, py, vy = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
-        a, b, c, d = lateral_row(mode, amp, length, start, k_y, k_v, px, vx, dt)  # last row of F
+        a, b, c, d = lateral_row(mode, amp, length, start, k_y, k_v, slope, bend, px, vx,
+                                 dt)  # last row of F
         x_out[i, 0] = px + vx * dt  # x- = f(x)
         v_next, e = speed_next(p[i, 6], vx, dt)  # vx- = vx + a_x T; e = d vx- / d vx
         x_out[i, 1] = v_next
         x_out[i, 2] = py + vy * dt
-        x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, k_y, k_v, px, vx, py, vy, dt)
+        x_out[i, 3] = lateral_velocity_next(mode, amp, length, start, k_y, k_v, slope, bend, px,
+                                            vx, py, vy, dt)
         p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
         p11, p12, p13 = P[i, 1, 1], P[i, 1, 2], P[i, 1, 3]
         p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
@@ -221,7 +224,7 @@ def predict(
     Args:
         x: Means ``(..., 4)``.
         P: Covariances ``(..., 4, 4)``.
-        params: Packed model parameters ``(..., 7)``.
+        params: Packed model parameters ``(..., 9)``.
         Q: Process noise covariances ``(..., 4, 4)``.
         dt: Sampling time T [s].
 

@@ -66,7 +66,7 @@ class LaneAnchoring:
         """Apply both rules.
 
         Args:
-            params: Packed model parameters per track and model ``(n, M, 7)``.
+            params: Packed model parameters per track and model ``(n, M, 9)``.
             x: Combined state estimates ``(n, 4)``.
             P: Their covariances ``(n, 4, 4)``.
             log_w: Normalised log-weights ``(n, M)``.

@@ -63,9 +63,9 @@ class SinusoidalLaneChange(MotionModel):
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(mode, A, L, start, 0, 0, 0)`` with signed amplitude ``A = +-w``."""
+        """Packed parameters ``(mode, A, L, start, 0, 0, 0, 0, 0)``, amplitude ``A = +-w``."""
         mode = {"exact": SINUSOID, "printed": SINUSOID_PRINTED,
                 "printed_unshifted": SINUSOID_PRINTED_UNSHIFTED}[self.jacobian_form]
         amplitude = self.lane_width if self.direction == "left" else -self.lane_width
         return np.array([mode, float(amplitude), float(self.length), float(self.start),
-                         0.0, 0.0, 0.0])
+                         0.0, 0.0, 0.0, 0.0, 0.0])

@@ -1,24 +1,26 @@
-"""The origin lane of the lane-target models, kept per track.
+"""The origin lane of the lane-target models, kept per track on a lane map.
 
-The :mod:`.lane_target` models steer towards the origin lane's centre or its neighbours. The
-origin lane is where the vehicle is settled: a track is born in the lane whose centre is
-nearest to its first measurement, and it moves to another lane once its estimate is past the
-boundary and has arrived: within ``settle_fraction`` lane widths of that lane's centre (the
-simulator's own "end of a lane change", :mod:`.lane_change_events`), or no longer moving
-towards it (a vehicle that turns back before settling has changed lanes twice). Crossing the
-boundary alone does not move it, so the lane-change model keeps explaining the second half of
-the maneuver. When the origin
-moves, the maneuver is over: every filter of the track restarts from the combined estimate
-(the lane-keeping filter lagged the vehicle through the maneuver), and the lane-change weights
-above ``restart_weight`` go to straight.
+The :mod:`.lane_target` models steer towards the origin lane's centre or its neighbours'. The
+origin is a *slot* of the :class:`~behavior_id.core.lane_map.LaneMap` (a lane, or a virtual
+lane beyond an edge): a track is born in the slot nearest to its first measurement, and it
+moves to another slot once its estimate is past the boundary and has arrived: within
+``settle_fraction`` widths of that slot's centre (the simulator's own "end of a lane change",
+:mod:`.lane_change_events`), or no longer moving towards it (a vehicle that turns back before
+settling has changed lanes twice). Crossing the boundary alone does not move it, so the
+lane-change model keeps explaining the second half of the maneuver. When the origin moves, the
+maneuver is over: every filter of the track restarts from the combined estimate (the
+lane-keeping filter lagged the vehicle through the maneuver), and the lane-change weights above
+``restart_weight`` go to straight.
+
+After every step the models' lane geometry is set from the map at each track's estimated
+station ``x``: the straight model keeps the origin's centre, slope and bend; the left and right
+models target the neighbouring slots' (``start`` = origin centre, ``amplitude`` = target centre
+minus origin centre). On a map of parallel lanes this changes nothing from step to step.
 
 Dormant hypotheses, those below ``dormant_weight``, restart from the combined estimate every
 step (:meth:`MMAEBank.restart_models`). Each step they then ask "does a lane change start
 now?", instead of carrying a filter that a wrong model has pulled away from the vehicle: the
 onset-free counterpart of IMM's mixing, without its mode-transition matrix.
-
-The lane geometry is assumed as in :mod:`.lane_anchoring`: straight lanes of one width, centred
-at its integer multiples.
 """
 
 from __future__ import annotations
@@ -27,32 +29,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behavior_id.core.argument_checks import positive_scalar, real_number
+from behavior_id.core.argument_checks import real_number
+from behavior_id.core.lane_map import LaneMap, SlotGeometry
+from behavior_id.core.lane_target import LaneTarget
 from behavior_id.core.mmae_bank import MMAEBank
 
+#: Lateral side of each lane-target model's target: straight 0, left +1, right -1.
+SIDE = {"straight": 0, "left": 1, "right": -1}
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class LaneReference:
     """The origin-lane rule above.
 
     Attributes:
-        lane_width: Lane width w [m]; lane centres lie at integer multiples of it.
-        settle_fraction: Distance from a new lane's centre at which the origin moves there
-            [lane widths], in (0, 0.5).
+        lane_map: The road's lanes.
+        settle_fraction: Distance from a new slot's centre at which the origin moves there
+            [widths], in (0, 0.5).
         restart_weight: Weight a lane-change model keeps when its maneuver is over.
         dormant_weight: Filters below this weight restart every step (0: never).
         noise_margin: Lateral velocity away from the new lane that counts as turning back
             [standard deviations of the estimate].
     """
 
-    lane_width: float
+    lane_map: LaneMap
     settle_fraction: float = 0.05
     restart_weight: float = 1e-3
     dormant_weight: float = 0.0
     noise_margin: float = 2.0
 
     def __post_init__(self) -> None:
-        positive_scalar("lane_width", self.lane_width)
+        if not isinstance(self.lane_map, LaneMap):
+            raise ValueError(f"lane_map must be a LaneMap; got {self.lane_map!r}")
         if not 0.0 < real_number("settle_fraction", self.settle_fraction) < 0.5:
             raise ValueError(f"settle_fraction must be in (0, 0.5); got {self.settle_fraction!r}")
         if not 0.0 < real_number("restart_weight", self.restart_weight) < 1.0:
@@ -62,38 +70,36 @@ class LaneReference:
         if real_number("noise_margin", self.noise_margin) < 0:
             raise ValueError(f"noise_margin must be >= 0; got {self.noise_margin!r}")
 
-    def nearest_centre(self, y: np.ndarray) -> np.ndarray:
-        """Centre y [m] of the lane nearest to each lateral position ``y`` [m]."""
-        return self.lane_width * np.round(np.asarray(y, dtype=np.float64) / self.lane_width)
+    def birth(self, x0: np.ndarray) -> np.ndarray:
+        """Origin slots ``(k, 2)`` (lane row, shift) of new tracks at states ``x0`` ``(k, 4)``."""
+        x0 = np.asarray(x0, dtype=np.float64)
+        row, shift = self.lane_map.nearest_slot(x0[:, 0], x0[:, 2])
+        return np.column_stack([row, shift])
 
-    def birth_anchors(self, x0: np.ndarray) -> np.ndarray:
-        """Origin-lane centres ``(k,)`` [m] of new tracks at states ``x0`` ``(k, 4)``."""
-        return self.nearest_centre(np.asarray(x0)[:, 2])
-
-    def update(self, centres: np.ndarray, x: np.ndarray, P: np.ndarray, log_w: np.ndarray,
-               straight: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    def update(self, slots: np.ndarray, x: np.ndarray, P: np.ndarray, log_w: np.ndarray,
+               straight: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply the rule.
 
         Args:
-            centres: Origin-lane centres per track and model ``(n, M)`` [m] (the ``start``
-                parameter of the lane-target models; equal across a track's models).
+            slots: Origin slots per track ``(n, 2)`` (lane row, shift).
             x: Combined state estimates ``(n, 4)``.
             P: Their covariances ``(n, 4, 4)``.
             log_w: Normalised log-weights ``(n, M)``.
             straight: Column of the lane-keeping model.
 
         Returns:
-            The new centres ``(n, M)`` [m], log-weights ``(n, M)``, and the mask ``(n,)`` of
-            tracks whose origin moved.
+            The new slots ``(n, 2)``, log-weights ``(n, M)``, and the mask ``(n,)`` of tracks
+            whose origin moved.
         """
-        nearest = self.nearest_centre(x[:, 2])
-        past = np.abs(nearest - centres[:, straight]) > 0.5 * self.lane_width
-        settled = np.abs(x[:, 2] - nearest) <= self.settle_fraction * self.lane_width
-        # no longer moving towards the centre, beyond the estimate's noise
-        towards = np.sign(nearest - x[:, 2]) * x[:, 3]
+        row, shift = self.lane_map.nearest_slot(x[:, 0], x[:, 2])
+        past = (row != slots[:, 0]) | (shift != slots[:, 1])
+        near = self.lane_map.slot_geometry(x[:, 0], row, shift)
+        settled = np.abs(x[:, 2] - near.centre) <= self.settle_fraction * near.width
+        # no longer moving towards the centre (along the lane), beyond the estimate's noise
+        towards = np.sign(near.centre - x[:, 2]) * (x[:, 3] - near.slope * x[:, 1])
         turned = towards < -self.noise_margin * np.sqrt(np.maximum(P[:, 3, 3], 0.0))
         moved = past & (settled | turned)
-        new_centres = np.where(moved[:, None], nearest[:, None], centres)
+        new_slots = np.where(moved[:, None], np.column_stack([row, shift]), slots)
         new_log_w = np.array(log_w, dtype=np.float64)
         if moved.any():
             w = np.exp(log_w[moved])
@@ -102,16 +108,67 @@ class LaneReference:
             w = w - give
             w[:, straight] += give.sum(axis=1)
             new_log_w[moved] = np.log(np.maximum(w, np.finfo(float).tiny))
-        return new_centres, new_log_w, moved
+        return new_slots, new_log_w, moved
 
-    def apply(self, bank: MMAEBank) -> None:
-        """Apply :meth:`update` and the restarts to a bank in place."""
+    def geometry(self, x: np.ndarray, slots: np.ndarray, sides: tuple[int, ...]
+                 ) -> np.ndarray:
+        """The models' lane parameters per track: ``(n, M, 4)`` (start, amplitude, slope, bend).
+
+        Args:
+            x: Combined state estimates ``(n, 4)`` (their ``x`` is the station).
+            slots: Origin slots ``(n, 2)``.
+            sides: Each model's target side (:data:`SIDE`).
+        """
+        s = x[:, 0]
+        origin = self.lane_map.slot_geometry(s, slots[:, 0], slots[:, 1])
+        targets: dict[int, SlotGeometry] = {0: origin}
+        for side in set(sides) - {0}:
+            row, shift = self.lane_map.neighbour_slot(s, slots[:, 0], slots[:, 1], side)
+            targets[side] = self.lane_map.slot_geometry(s, row, shift)
+        out = np.empty((len(s), len(sides), 4))
+        for j, side in enumerate(sides):
+            target = targets[side]
+            out[:, j, 0] = origin.centre
+            out[:, j, 1] = target.centre - origin.centre if side else 0.0
+            out[:, j, 2] = target.slope
+            out[:, j, 3] = target.bend
+        return out
+
+    def apply(self, bank: MMAEBank, slots: np.ndarray) -> np.ndarray:
+        """Apply :meth:`update`, the restarts and the lane geometry to a bank in place.
+
+        Args:
+            bank: A bank of :class:`~behavior_id.core.lane_target.LaneTarget` models.
+            slots: Its tracks' origin slots ``(n, 2)``.
+
+        Returns:
+            The new origin slots ``(n, 2)``.
+        """
         if bank.n_tracks == 0:
-            return
-        centres, log_w, moved = self.update(bank.starts, bank.x, bank.P, bank.log_weights)
+            return slots
+        sides = model_sides(bank)
+        straight = sides.index(0)
+        slots, log_w, moved = self.update(slots, bank.x, bank.P, bank.log_weights, straight)
+        bank.set_lane_geometry(self.geometry(bank.x, slots, sides))
         if moved.any():
-            bank.set_starts(centres)
             bank.restart_models(np.repeat(moved[:, None], bank.n_models, axis=1))
             bank.set_log_weights(log_w)
         if self.dormant_weight > 0:
             bank.restart_models(bank.weights < self.dormant_weight)
+        return slots
+
+
+def model_sides(bank: MMAEBank) -> tuple[int, ...]:
+    """Each model's target side (:data:`SIDE`); the bank must hold lane-target models only.
+
+    Raises:
+        ValueError: If a model is not a :class:`~behavior_id.core.lane_target.LaneTarget` or
+            no model keeps the lane.
+    """
+    if not all(isinstance(m, LaneTarget) for m in bank.models):
+        raise ValueError(f"the origin-lane rule needs LaneTarget models; got "
+                         f"{[type(m).__name__ for m in bank.models]}")
+    sides = tuple(SIDE[m.target] for m in bank.models)
+    if 0 not in sides:
+        raise ValueError("the origin-lane rule needs a straight (lane-keeping) model")
+    return sides

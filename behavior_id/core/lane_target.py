@@ -8,7 +8,10 @@ towards the target lane's centre ``y_t`` with second-order dynamics
 discretised with the family's Euler step (:mod:`.motion_model`, mode ``LANE_TARGET``):
 
     y_{k+1}  = y_k + vy_k T
-    vy_{k+1} = vy_k + T (k_y (y_t - y_k) - k_v vy_k),    y_t = centre + offset.
+    vy_{k+1} = vy_k + T (k_y (y_t - y_k) - k_v vy_k),    y_t = centre + offset,
+
+for a target lane parallel to the road frame's x axis; for one that bends away from it the
+model follows the lane's slope and bend (:mod:`.motion_model`).
 
 Unlike the sinusoid, the model needs no onset: whenever the target lane changes, the vehicle's
 lateral acceleration towards it is what the model predicts from that step on, and it settles
@@ -74,9 +77,14 @@ class LaneTarget(MotionModel):
 
     @property
     def params(self) -> np.ndarray:
-        """Packed parameters ``(LANE_TARGET, offset, 1, centre, k_y, k_v, a_x)``."""
+        """Packed parameters ``(LANE_TARGET, offset, 1, centre, k_y, k_v, a_x, 0, 0)``.
+
+        The lanes are parallel to the road frame's x axis here (slope and bend 0); the lane
+        rule (:mod:`.lane_reference`) sets both per track from the lane map.
+        """
         return np.array([LANE_TARGET, self.offset, 1.0, float(self.centre),
-                         float(self.stiffness), float(self.damping), float(self.acceleration)])
+                         float(self.stiffness), float(self.damping), float(self.acceleration),
+                         0.0, 0.0])
 
 
 def fit_gains(offset: np.ndarray, y: np.ndarray, dt: float) -> tuple[float, float, float]:

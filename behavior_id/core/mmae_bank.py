@@ -241,6 +241,21 @@ class MMAEBank:
         self._params = self._params.copy()
         self._params[:, :, 3] = starts
 
+    def set_lane_geometry(self, geometry: np.ndarray) -> None:
+        """Set each track's and model's lane geometry (lane-target models, :mod:`.lane_map`).
+
+        Args:
+            geometry: ``(n, M, 4)``: the origin lane's centre ``start`` [m], the target's offset
+                ``amplitude`` [m] from it, and the target's ``slope`` [-] and ``bend`` [1/m].
+
+        Raises:
+            ValueError: If the shape is wrong or a value is not finite.
+        """
+        geometry = check.finite("geometry", check.float_array(
+            "geometry", geometry, [(self.n_tracks, self.n_models, 4)]))
+        self._params = self._params.copy()
+        self._params[:, :, [3, 1, 7, 8]] = geometry
+
     def set_log_weights(self, log_w: np.ndarray) -> None:
         """Replace the model log-weights, e.g. after a maneuver hands its weight to another.
 
@@ -287,7 +302,7 @@ class MMAEBank:
 
     @property
     def model_params(self) -> np.ndarray:
-        """Packed model parameters per track and model ``(n, M, 7)``."""
+        """Packed model parameters per track and model ``(n, M, 9)``."""
         return _readonly(self._params)
 
     # -- reading --------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ left, velocities in [m/s]. Every model of the family shares
 (with an acceleration ``a_x != 0`` the speed stops at zero: ``vx_{k+1} = max(vx_k + a_x T, 0)``,
 which only the ego's candidate maneuvers brake and accelerate use), and differs in the lateral
 velocity, chosen by a packed parameter vector
-``(mode, amplitude, length, start, stiffness, damping, acceleration)``:
+``(mode, amplitude, length, start, stiffness, damping, acceleration, slope, bend)``:
 
 * ``mode = CARRY`` (constant velocity): ``vy_{k+1} = vy_k``.
 * ``mode = SINUSOID`` or ``SINUSOID_PRINTED`` (sinusoidal lane change, paper eqs (6)-(10)):
@@ -23,13 +23,17 @@ velocity, chosen by a packed parameter vector
   over; the paper's sinusoid would reverse there.
 * ``mode = LANE_TARGET`` (steering towards a target lane's centre, onset-free):
 
-      vy_{k+1} = vy_k + T (k_y (start + amplitude - y_k) - k_v vy_k)
+      vy_{k+1} = vy_k + T (k_y (start + amplitude - y_k) - k_v (vy_k - g vx_k) + b vx_k^2)
 
   with ``start`` the origin lane's centre y [m], ``amplitude`` the target's offset from it
   (``0`` keeps the lane, ``+-w`` changes lanes), stiffness ``k_y`` [1/s^2] and damping ``k_v``
-  [1/s]. This is the Euler step of the second-order lateral dynamics ``y'' = k_y (y_t - y) -
-  k_v y'`` of a proportional lane-keeping controller (highway-env's has ``k_y = 1 / (tau_lat
-  tau_head)`` and ``k_v = 1 / tau_head``). Its Jacobian row is ``(0, 0, -T k_y, 1 - T k_v)``.
+  [1/s]. This is the Euler step of the second-order lateral dynamics ``e'' = -k_y e - k_v e'``
+  of a proportional lane-keeping controller, in the offset ``e = y - y_t(x)`` from the target
+  lane's centre (highway-env's controller has ``k_y = 1 / (tau_lat tau_head)`` and ``k_v = 1 /
+  tau_head``). The target's centre may bend away from the road frame's x axis (an on-ramp):
+  ``slope`` ``g = dy_t/dx`` [-] and ``bend`` ``b = d^2 y_t/dx^2`` [1/m] at the vehicle's ``x``
+  (:mod:`.lane_map`) give ``e' = vy - g vx`` and ``y_t'' = b vx^2``; both are zero for lanes
+  parallel to the x axis. Its Jacobian row is ``(0, T (k_v g + 2 b vx), -T k_y, 1 - T k_v)``.
 
 The Jacobian has the form ``[[1, T, 0, 0], [0, e, 0, 0], [0, 0, 1, T], [a, b, c, d]]``, with
 ``e = 0`` once braking has stopped the vehicle and ``e = 1`` otherwise: only the last row
@@ -65,8 +69,8 @@ LANE_TARGET = 3.0
 SINUSOID_PRINTED_UNSHIFTED = 4.0
 
 #: Length of the packed parameter vector
-#: ``(mode, amplitude, length, start, stiffness, damping, acceleration)``.
-N_PARAMS = 7
+#: ``(mode, amplitude, length, start, stiffness, damping, acceleration, slope, bend)``.
+N_PARAMS = 9
 
 
 # The compiled helpers take scalars only: passing arrays between compiled functions costs
@@ -86,14 +90,15 @@ def speed_next(acceleration: float, vx: float, dt: float) -> tuple[float, float]
 
 @njit(cache=True)
 def lateral_velocity_next(mode: float, amplitude: float, length: float, start: float,
-                          stiffness: float, damping: float, x: float, vx: float, y: float,
-                          vy: float, dt: float) -> float:
+                          stiffness: float, damping: float, slope: float, bend: float, x: float,
+                          vx: float, y: float, vy: float, dt: float) -> float:
     """Next lateral velocity ``vy_{k+1}`` [m/s] of one model (see the module docstring)."""
     if mode == CARRY:
         return vy
     if mode == LANE_TARGET:
-        # vy' = vy + T (k_y (y_t - y) - k_v vy)
-        return vy + dt * (stiffness * (start + amplitude - y) - damping * vy)
+        # vy' = vy + T (k_y (y_t - y) - k_v (vy - g vx) + b vx^2)
+        return vy + dt * (stiffness * (start + amplitude - y) - damping * (vy - slope * vx)
+                          + bend * vx * vx)
     u = x + vx * dt - start  # x_{k+1} - start
     if u < 0.0 or u > length:
         return 0.0
@@ -102,13 +107,13 @@ def lateral_velocity_next(mode: float, amplitude: float, length: float, start: f
 
 @njit(cache=True)
 def lateral_row(mode: float, amplitude: float, length: float, start: float, stiffness: float,
-                damping: float, x: float, vx: float, dt: float
+                damping: float, slope: float, bend: float, x: float, vx: float, dt: float
                 ) -> tuple[float, float, float, float]:
     """Last Jacobian row ``(a, b, c, d) = d vy_{k+1} / d (x, vx, y, vy)`` of one model."""
     if mode == CARRY:
         return 0.0, 0.0, 0.0, 1.0
     if mode == LANE_TARGET:
-        return 0.0, 0.0, -dt * stiffness, 1.0 - dt * damping
+        return 0.0, dt * (damping * slope + 2.0 * bend * vx), -dt * stiffness, 1.0 - dt * damping
     u = x + vx * dt - start
     if u < 0.0 or u > length:
         return 0.0, 0.0, 0.0, 0.0
@@ -135,7 +140,7 @@ def transition_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) 
         out[i, 1] = speed_next(p[i, 6], vx, dt)[0]  # vx_{k+1} = vx_k + a_x T
         out[i, 2] = py + vy * dt  # y_{k+1} = y_k + vy_k T
         out[i, 3] = lateral_velocity_next(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5],
-                                          px, vx, py, vy, dt)
+                                          p[i, 7], p[i, 8], px, vx, py, vy, dt)
 
 
 @njit(cache=True)
@@ -148,8 +153,8 @@ def jacobian_kernel(x: np.ndarray, p: np.ndarray, dt: float, out: np.ndarray) ->
         out[i, 1, 1] = speed_next(p[i, 6], x[i, 1], dt)[1]
         out[i, 2, 2] = 1.0
         out[i, 2, 3] = dt
-        a, b, c, d = lateral_row(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5], x[i, 0],
-                                 x[i, 1], dt)
+        a, b, c, d = lateral_row(p[i, 0], p[i, 1], p[i, 2], p[i, 3], p[i, 4], p[i, 5], p[i, 7],
+                                 p[i, 8], x[i, 0], x[i, 1], dt)
         out[i, 3, 0] = a
         out[i, 3, 1] = b
         out[i, 3, 2] = c
@@ -161,7 +166,7 @@ def transition(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)`` as ``(x [m], vx [m/s], y [m], vy [m/s])``.
-        params: Packed model parameters ``(..., 7)``.
+        params: Packed model parameters ``(..., 9)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -180,7 +185,7 @@ def jacobian(x: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
 
     Args:
         x: States ``(..., 4)``.
-        params: Packed model parameters ``(..., 7)``.
+        params: Packed model parameters ``(..., 9)``.
         dt: Sampling time T [s].
 
     Returns:
@@ -208,7 +213,7 @@ class MotionModel:
         """Packed parameters of the model.
 
         ``(mode, amplitude [m], length [m], start [m], stiffness [1/s^2], damping [1/s],
-        acceleration [m/s^2])``.
+        acceleration [m/s^2], slope [-], bend [1/m])``.
         """
         raise NotImplementedError
 

@@ -36,7 +36,7 @@ def propagate(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray, d
     Args:
         x: States ``(..., 4)``.
         P: Covariances ``(..., 4, 4)``.
-        params: Packed model parameters ``(..., 7)``.
+        params: Packed model parameters ``(..., 9)``.
         Q: Process noise per step ``(..., 4, 4)``.
         dt: Step [s].
         steps: Number of steps H >= 1.

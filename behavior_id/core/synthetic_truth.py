@@ -12,7 +12,7 @@ def simulate(params: np.ndarray, x0: np.ndarray, steps: int, dt: float,
     """Roll a motion model forward: ``x_{k+1} = f(x_k) + w_k``.
 
     Args:
-        params: Packed model parameters ``(..., 7)``.
+        params: Packed model parameters ``(..., 9)``.
         x0: Initial states ``(..., 4)``.
         steps: Number of steps K.
         dt: Sampling time T [s].

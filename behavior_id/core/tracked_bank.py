@@ -31,8 +31,9 @@ class TrackedBank:
         initial_speed: Prior longitudinal speed of a new track [m/s] (``P0`` sets its spread).
         weight_floor: The bank's weight floor.
         anchoring: Re-anchoring rules (:mod:`.lane_anchoring` for the sinusoids,
-            :mod:`.lane_reference` for the lane-target models), or ``None`` for anchors fixed
-            at track birth.
+            :mod:`.lane_reference` for the lane-target models, which keeps each track's origin
+            slot on its lane map in :attr:`slots`), or ``None`` for anchors fixed at track
+            birth.
         transition: IMM's mode-transition matrix ``(M, M)``; given, the bank is an
             :class:`IMMBank` (which takes no weight floor), otherwise classic MMAE.
     """
@@ -53,6 +54,8 @@ class TrackedBank:
         self.initial_speed = float(initial_speed)
         self.anchoring = anchoring
         self.ids = np.empty(0, dtype=np.int64)
+        #: Origin slot ``(lane row, shift)`` per track (:mod:`.lane_reference`; else zeros).
+        self.slots = np.empty((0, 2), dtype=np.int64)
 
     def update(self, ids: np.ndarray, z: np.ndarray, direction: np.ndarray | None = None
                ) -> None:
@@ -79,7 +82,7 @@ class TrackedBank:
         keep = np.isin(self.ids, ids)
         if not keep.all():
             self.bank.keep_tracks(keep)
-            self.ids = self.ids[keep]
+            self.ids, self.slots = self.ids[keep], self.slots[keep]
         # new ids need a first measurement to be born; until then they are not tracked
         new = ~np.isin(ids, self.ids) & ~np.isnan(z).any(axis=1)
         row = {vid: i for i, vid in enumerate(ids.tolist())}
@@ -89,11 +92,17 @@ class TrackedBank:
             x0 = np.zeros((int(new.sum()), 4))
             x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], sign[new] * self.initial_speed, z[new, 1]
             self.bank.add_tracks(x0, self.P0)
-            starts = self.bank.starts.copy()
-            # a new track's maneuvers are anchored at its birth
-            anchors = x0[:, 0] if self.anchoring is None else self.anchoring.birth_anchors(x0)
-            starts[-len(x0):] = anchors[:, None]
-            self.bank.set_starts(starts)
+            if isinstance(self.anchoring, LaneReference):
+                born = self.anchoring.birth(x0)
+            else:  # a new track's maneuvers are anchored at its birth
+                born = np.zeros((len(x0), 2), dtype=np.int64)
+                starts = self.bank.starts.copy()
+                starts[-len(x0):] = (x0[:, 0] if self.anchoring is None
+                                     else self.anchoring.birth_anchors(x0))[:, None]
+                self.bank.set_starts(starts)
             self.ids = np.concatenate([self.ids, ids[new]])
-        if self.anchoring is not None:
+            self.slots = np.concatenate([self.slots, born])
+        if isinstance(self.anchoring, LaneReference):
+            self.slots = self.anchoring.apply(self.bank, self.slots)
+        elif self.anchoring is not None:
             self.anchoring.apply(self.bank)

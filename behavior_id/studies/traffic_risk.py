@@ -22,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.maneuver_bank import LaneChangeShape
 from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
 from behavior_id.core.risk_map import ACTIONS, action_of_side
@@ -54,20 +55,20 @@ class RiskRecorder:
         ego: The ego's recorded rows (``step``, ``vehicle``, ``x``, ``vx``, ``y``, ``vy``,
             ``side``).
         truth: The other vehicles' recorded rows (for collision outcomes).
-        lane_width: Lane width [m].
-        lane_centres: Travel lanes' centres [m] in the road frame.
+        lanes: The road's lane map: its typical width, and the centres of the lanes at the
+            ego's station at each step (the travel lanes of the expectation rules).
         shape: Calibrated lane-change shape (the ego's candidates use its gains).
         settings: Risk settings.
         dt: Sampling time [s].
     """
 
-    def __init__(self, ego: pd.DataFrame, truth: pd.DataFrame, lane_width: float,
-                 lane_centres: Sequence[float], shape: LaneChangeShape,
-                 settings: RiskSettings, dt: float) -> None:
+    def __init__(self, ego: pd.DataFrame, truth: pd.DataFrame, lanes: LaneMap,
+                 shape: LaneChangeShape, settings: RiskSettings, dt: float) -> None:
         self.ego = ego.set_index("step")
         self.truth = truth
+        self.lanes = lanes
         self.settings, self.dt = settings, dt
-        self.assessor = RiskAssessor(settings, lane_width, np.asarray(lane_centres, float),
+        self.assessor = RiskAssessor(settings, lanes.typical_width, lanes.travel_centres(0.0),
                                      shape.stiffness, shape.damping)
         self.pairs: list[np.ndarray] = []
         self.labels: list[np.ndarray] = []
@@ -80,6 +81,7 @@ class RiskRecorder:
         row = self.ego.loc[step]
         ego = np.array([row["x"], row["vx"], row["y"], row["vy"]], dtype=np.float64)
         action = action_of_side(int(row["side"]))
+        self.assessor.lane_centres = self.lanes.travel_centres(ego[0])
         risk = self.assessor.step(tracked.ids, tracked.bank, ego, action)
         n = tracked.bank.n_tracks
         self.pairs.append(np.column_stack([np.full(n, step), tracked.ids, risk.p_collision,

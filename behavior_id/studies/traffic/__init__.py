@@ -1,0 +1,26 @@
+"""Lane-change identification in traffic: scenario files, simulation, identification, scoring.
+
+* :mod:`.scenario`: the scenario file's schema (``scenarios/*.toml``);
+* :mod:`.simulation`: one recorded highway-env episode per seed and setting;
+* :mod:`.calibration`: the lane-change shape of the traffic, and its cache;
+* :mod:`.identification`: every bank variant on an episode at a noise level;
+* :mod:`.scoring`: detections, false alarms and the summary;
+* :mod:`.runner`: a scenario run, writing its tables and figures.
+"""
+
+from behavior_id.studies.traffic.calibration import calibrate, calibration_path, shapes
+from behavior_id.studies.traffic.runner import run
+from behavior_id.studies.traffic.scenario import (
+    Actor,
+    ExpectedRisk,
+    LaneChangeSetting,
+    NoiseLevel,
+    Scenario,
+    load,
+)
+from behavior_id.studies.traffic.scoring import evaluate, summarize
+from behavior_id.studies.traffic.simulation import events_of, record
+
+__all__ = ["Actor", "ExpectedRisk", "LaneChangeSetting", "NoiseLevel", "Scenario", "calibrate",
+           "calibration_path", "evaluate", "events_of", "load", "record", "run", "shapes",
+           "summarize"]

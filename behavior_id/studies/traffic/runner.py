@@ -1,0 +1,123 @@
+"""A traffic scenario run: simulate, identify at every noise level, score, and write.
+
+See :func:`run` for what it writes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from behavior_id.atomic_io import write_csv, write_text
+from behavior_id.core.traffic_metrics import LABELS
+from behavior_id.studies.traffic.calibration import shapes
+from behavior_id.studies.traffic.identification import identify
+from behavior_id.studies.traffic.scenario import Scenario
+from behavior_id.studies.traffic.scoring import evaluate, summarize
+from behavior_id.studies.traffic.simulation import events_of, record
+from behavior_id.studies.traffic_risk import RiskRecorder, summarize_risk
+from behavior_id.study_figures import plot_traffic
+from behavior_id.summary_table import markdown, risk_markdown
+
+
+def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
+        progress: bool = True) -> pd.DataFrame:
+    """Run the scenario and write its tables and figures into ``out_dir``.
+
+    Tables: ``events.csv``, ``summary.csv`` (and as Markdown, ``summary.md``), ``tracks.csv``,
+    ``confusion.csv``, ``risk_events.csv``, ``risk_summary.csv`` (and ``risk_summary.md``),
+    ``risk_map.csv`` (the ego's candidates per step, first seed and noise level) and, for a
+    scenario that states expected risk classes, ``expectations.csv`` (each with whether the
+    run produced it); figures: ``lane_change_weights.png`` and ``variants.png``.
+
+    Args:
+        scenario: The scenario.
+        out_dir: Output folder.
+        seeds: Override of the number of seeds.
+        progress: Show progress bars.
+
+    Returns:
+        The summary table.
+    """
+    out = Path(out_dir)
+    n_seeds = scenario.seeds if seeds is None else seeds
+    shape = shapes(scenario, out, progress)
+    event_tables, alarm_rows, confusion_rows, track_tables = [], [], [], []
+    risk_tables, map_tables = [], []
+    for setting in scenario.lane_change:
+        recordings = record(scenario, setting, list(range(n_seeds)), progress)
+        cells = [(rec, k) for rec in recordings for k in range(len(scenario.noise))]
+        for (seed, rows, ego, lanes), k in tqdm(cells, desc=f"{scenario.scenario}/"
+                                                f"{setting.name} identify", unit="cell",
+                                                disable=not progress):
+            lane_width = lanes.typical_width
+            events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
+            risk = RiskRecorder(ego, rows, lanes, shape[setting.name], scenario.risk,
+                                scenario.dt)
+            estimates = identify(scenario.bank, rows, lanes, scenario.dt,
+                                 scenario.noise[k].model(), np.random.default_rng([seed, k]),
+                                 shape[setting.name], observer=risk)
+            label = {"scenario": scenario.scenario, "setting": setting.name,
+                     "noise": scenario.noise[k].name}
+            risk_tables.append(risk.events().assign(**label, seed=seed))
+            if seed < scenario.tracks_seeds and k == 0:
+                map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
+            for variant, est in estimates.items():
+                scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
+                tags = {**label, "variant": variant, "seed": seed}
+                event_tables.append(scored.assign(**tags))
+                alarm_rows.append({**tags, **fa})
+                for i, name in enumerate(LABELS):
+                    confusion_rows.append({**tags, "true": name,
+                                           **{f"pred_{p}": int(counts[i, j])
+                                              for j, p in enumerate(LABELS)}})
+                if variant == scenario.bank.main_variant and seed < scenario.tracks_seeds:
+                    track_tables.append(_track_rows(est, truth, scenario.dt, tags))
+    events = pd.concat(event_tables, ignore_index=True) if event_tables else pd.DataFrame()
+    front = ["scenario", "setting", "noise", "variant", "seed"]
+    events = events[front + [c for c in events.columns if c not in front]]
+    alarms = pd.DataFrame(alarm_rows)
+    summary = summarize(events, alarms)
+    summary.insert(0, "scenario", scenario.scenario)
+    conf = (pd.DataFrame(confusion_rows).groupby(["scenario", "setting", "noise", "variant",
+                                                  "true"], sort=False).sum(numeric_only=True)
+            .drop(columns="seed").reset_index())
+    write_csv(events, out / "events.csv")
+    write_csv(summary, out / "summary.csv")
+    write_text(markdown(summary), out / "summary.md")
+    write_csv(conf, out / "confusion.csv")
+    risk_events = pd.concat(risk_tables, ignore_index=True)
+    front = ["scenario", "setting", "noise", "seed"]
+    risk_events = risk_events[front + [c for c in risk_events.columns if c not in front]]
+    write_csv(risk_events, out / "risk_events.csv")
+    risk_summary = summarize_risk(risk_events, front[:3])
+    write_csv(risk_summary, out / "risk_summary.csv")
+    write_text(risk_markdown(risk_summary), out / "risk_summary.md")
+    maps = pd.DataFrame()
+    if map_tables:
+        maps = pd.concat(map_tables, ignore_index=True)
+        maps.insert(len(front), "t_s", maps.pop("step") * scenario.dt)
+        maps = maps[front + [c for c in maps.columns if c not in front]]
+        write_csv(maps, out / "risk_map.csv")
+    if scenario.expect:
+        found = [{**dataclasses.asdict(e), "found": e.found_in(risk_events, maps)}
+                 for e in scenario.expect]
+        write_csv(pd.DataFrame(found), out / "expectations.csv")
+    if track_tables:
+        write_csv(pd.concat(track_tables, ignore_index=True), out / "tracks.csv")
+    plot_traffic(out, f"{scenario.scenario}: {n_seeds} episodes per setting, "
+                      f"threshold {scenario.threshold}", scenario.bank.main_variant)
+    return summary
+
+
+def _track_rows(est: pd.DataFrame, truth: pd.Series, dt: float, tags: dict) -> pd.DataFrame:
+    rows = est.assign(t_s=est["step"] * dt, true_state=[LABELS[i] for i in truth])
+    rows = rows.rename(columns={"vehicle": "vehicle_id"}).drop(columns="step")
+    front = {k: tags[k] for k in ("scenario", "setting", "noise", "seed")}
+    return rows.assign(**front)[[*front, "t_s", "vehicle_id", "x_est", "vx_est", "y_est",
+                                 "vy_est", "p_straight", "p_left", "p_right", "true_state"]]
+

@@ -1,0 +1,133 @@
+"""Scoring one bank variant on one episode, and the summary over episodes.
+
+Detection (:mod:`behavior_id.core.traffic_metrics`): a lane change is identified at its lasting
+detection (:mod:`behavior_id.core.detection`), before the crossing or not; a false alarm is a
+rising edge of a lane-change weight above the threshold during straight driving.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from behavior_id.core.traffic_metrics import (
+    LABELS,
+    confusion,
+    event_detections,
+    false_alarms,
+    model_of_direction,
+)
+from behavior_id.studies.traffic.scenario import Scenario
+
+#: Columns of a lane-change event's detection row (before the run's tags).
+DETECTION_COLUMNS = ["vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s", "tracked_s",
+                     "detected_s", "latency_s", "before_crossing", "lead_s", "predicted"]
+
+
+def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
+             truth: pd.DataFrame, lane_width: float
+             ) -> tuple[pd.DataFrame, dict[str, float], np.ndarray, pd.Series]:
+    """Score one variant on one episode.
+
+    Straight driving, where false alarms are counted, is every estimate row whose vehicle
+    targets no other lane and is within 0.1 lane widths of its lane's centre (from the
+    simulator), outside any lane-change event and its grace period, after the track's warm-up.
+
+    Returns:
+        Per-event detections, false-alarm and error counts ``{"alarms", "straight_min",
+        "position_sq_err", "position_n"}`` (the squared position error [m^2] summed over the
+        estimate rows after each track's warm-up, and their number), the step-level
+        confusion counts, and the true model index per estimate row.
+    """
+    dt, warmup = scenario.dt, round(scenario.warmup * scenario.frequency)
+    grace = round(scenario.grace * scenario.frequency)
+    weights_all = estimates[["p_straight", "p_left", "p_right"]].to_numpy()
+    vehicles = estimates["vehicle"].to_numpy()
+    steps = estimates["step"].to_numpy()
+    true_model = np.zeros(len(estimates), dtype=np.int64)
+    at = truth.set_index(["vehicle", "step"]).reindex(
+        pd.MultiIndex.from_arrays([vehicles, steps]))
+    straight = ((at["side"].to_numpy() == 0)
+                & (np.abs(at["target_offset"].to_numpy()) <= 0.1 * lane_width))
+    rows = []
+    starts = {v: i for i, v in reversed(list(enumerate(vehicles)))}
+    ends = {v: i + 1 for i, v in enumerate(vehicles)}
+    for event in events.itertuples():
+        if event.vehicle not in starts:
+            continue
+        lo, hi = starts[event.vehicle], ends[event.vehicle]
+        first = steps[lo]
+        in_window = (steps[lo:hi] >= event.onset) & (steps[lo:hi] <= event.end + grace)
+        straight[lo:hi] &= ~in_window
+        if event.aborted:
+            continue
+        true_model[lo:hi][(steps[lo:hi] >= event.onset) & (steps[lo:hi] <= event.end)] = \
+            model_of_direction(event.direction)
+        tracked_for = event.onset - first
+        latency, predicted = event_detections(weights_all[lo:hi], event.onset, event.end,
+                                              first, dt, scenario.threshold)
+        truth = int(model_of_direction(event.direction))
+        detected = latency[truth]
+        crossing = event.crossing * dt if event.crossing >= 0 else np.nan
+        rows.append({
+            "vehicle_id": int(event.vehicle), "maneuver": LABELS[truth],
+            "onset_s": event.onset * dt, "crossing_s": crossing, "end_s": event.end * dt,
+            "tracked_s": tracked_for * dt, "detected_s": event.onset * dt + detected,
+            "latency_s": detected,
+            "before_crossing": bool(np.isfinite(detected) and event.onset * dt + detected
+                                    <= crossing + 1e-9),
+            "lead_s": crossing - (event.onset * dt + detected),
+            "predicted": LABELS[predicted] if predicted >= 0 else "none",
+        })
+    # alarms count after each track's warm-up
+    age = steps - steps[[starts[v] for v in vehicles]]
+    straight &= age >= warmup
+    alarms = 0
+    for v in starts:
+        lo, hi = starts[v], ends[v]
+        alarms += false_alarms(weights_all[lo:hi], straight[lo:hi], scenario.threshold)
+    counts = confusion(true_model[age >= warmup], weights_all[age >= warmup])
+    # |p_est - p|^2 = (x_est - x)^2 + (y_est - y)^2 over the rows after the warm-up
+    error = (estimates[["x_est", "y_est"]].to_numpy() - at[["x", "y"]].to_numpy())[age >= warmup]
+    return (pd.DataFrame(rows, columns=DETECTION_COLUMNS),
+            {"alarms": alarms, "straight_min": straight.sum() * dt / 60,
+             "position_sq_err": float(np.sum(error ** 2)), "position_n": len(error)}, counts,
+            pd.Series(true_model, index=estimates.index))
+
+
+def _quantile(values: pd.Series, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else np.nan
+
+
+def summarize(events: pd.DataFrame, alarms: pd.DataFrame) -> pd.DataFrame:
+    """One row per lane-change setting, noise level, variant and maneuver (and ``all``)."""
+    keys = ["setting", "noise", "variant"]
+    table = []
+    for key, group in alarms.groupby(keys, sort=False):
+        ev = events.merge(pd.DataFrame([dict(zip(keys, key, strict=True))]), on=keys)
+        fa_rate = group["alarms"].sum() / max(group["straight_min"].sum(), 1e-12)
+        for maneuver in ("left", "right", "all"):
+            sel = ev if maneuver == "all" else ev[ev["maneuver"] == maneuver]
+            lat = sel["latency_s"].dropna()
+            table.append({
+                **dict(zip(keys, key, strict=True)), "maneuver": maneuver, "events": len(sel),
+                "identified_pct": 100 * sel["latency_s"].notna().mean() if len(sel) else np.nan,
+                "before_crossing_pct": 100 * sel["before_crossing"].mean() if len(sel)
+                else np.nan,
+                "median_latency_s": _quantile(lat, 50), "p10_latency_s": _quantile(lat, 10),
+                "p90_latency_s": _quantile(lat, 90),
+                "within_0.5s_pct": 100 * (sel["latency_s"] <= 0.5).mean() if len(sel)
+                else np.nan,
+                "within_1s_pct": 100 * (sel["latency_s"] <= 1.0).mean() if len(sel) else np.nan,
+                "misclassified_pct": 100 * ((sel["predicted"] != sel["maneuver"])
+                                            & (sel["predicted"] != "none")).mean()
+                if len(sel) else np.nan,
+                "median_lead_s": _quantile(sel["lead_s"].dropna(), 50),
+                "false_alarms_per_vehicle_min": fa_rate,
+                "straight_vehicle_min": group["straight_min"].sum(),
+                "position_rmse_m": float(np.sqrt(group["position_sq_err"].sum()
+                                                 / max(group["position_n"].sum(), 1))),
+            })
+    return pd.DataFrame(table)
+
+
