@@ -20,24 +20,107 @@ from behavior_id.core.pair_risk import RiskSettings
 from behavior_id.core.risk_map import ACTIONS
 
 
+SIMULATORS = ("highway-env", "sumo")
+SUMO_MODELS = ("SL2015", "LC2013")
+
+
 @dataclass(frozen=True)
 class LaneChangeSetting:
-    """A lane-change duration setting of the other vehicles.
+    """A lane-change setting of the other vehicles.
+
+    highway-env takes the lateral time constants of its controller; SUMO takes its
+    lane-change model: the sublane model ``SL2015`` (continuous lateral motion at up to
+    ``max_speed_lat``, lateral imperfection ``lc_sigma``, on sublanes of
+    ``lateral_resolution``) or ``LC2013`` (a lateral ramp over ``duration``).
 
     Attributes:
-        name: Name used in the tables (e.g. ``fast``, ``realistic``).
-        tau_lateral: Lateral position time constant [s] (highway-env's default is 0.6).
-        tau_heading: Heading time constant [s] (highway-env's default is 0.2).
+        name: Name used in the tables (e.g. ``fast``, ``realistic``, ``sl2015``).
+        tau_lateral: highway-env: lateral position time constant [s] (its default is 0.6).
+        tau_heading: highway-env: heading time constant [s] (its default is 0.2).
+        model: SUMO: ``SL2015`` or ``LC2013``.
+        lateral_resolution: SUMO, SL2015: sublane width [m] (``--lateral-resolution``).
+        max_speed_lat: SUMO, SL2015: the vehicles' largest lateral speed [m/s]
+            (``maxSpeedLat``).
+        lc_sigma: SUMO, SL2015: lateral positioning imperfection [m] (``lcSigma``).
+        duration: SUMO, LC2013: the lane change's duration [s] (``--lanechange.duration``).
     """
 
     name: str
-    tau_lateral: float
-    tau_heading: float
+    tau_lateral: float | None = None
+    tau_heading: float | None = None
+    model: str | None = None
+    lateral_resolution: float = 0.8
+    max_speed_lat: float = 1.0
+    lc_sigma: float = 0.0
+    duration: float = 5.0
 
     def __post_init__(self) -> None:
         for name in ("tau_lateral", "tau_heading"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be > 0; got {value!r}")
+        if self.model is not None and self.model not in SUMO_MODELS:
+            raise ValueError(f"model must be one of {SUMO_MODELS}; got {self.model!r}")
+        for name in ("lateral_resolution", "max_speed_lat", "duration"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
+        if not self.lc_sigma >= 0:
+            raise ValueError(f"lc_sigma must be >= 0; got {self.lc_sigma!r}")
+
+    def check_for(self, simulator: str) -> None:
+        """Check that the setting has what ``simulator`` needs, and nothing of the other's.
+
+        Raises:
+            ValueError: Naming the setting and the missing or foreign key.
+        """
+        highway = (self.tau_lateral, self.tau_heading)
+        if simulator == "highway-env" and (None in highway or self.model is not None):
+            raise ValueError(f"lane_change {self.name!r}: highway-env takes tau_lateral and "
+                             f"tau_heading (and no model)")
+        if simulator == "sumo" and (self.model is None or highway != (None, None)):
+            raise ValueError(f"lane_change {self.name!r}: sumo takes a model (SL2015 or "
+                             f"LC2013), not tau_lateral or tau_heading")
+
+
+@dataclass(frozen=True)
+class SumoRoad:
+    """A SUMO road and its traffic, built at run time (``netconvert``, :mod:`.sumo_traffic`).
+
+    Attributes:
+        points: The road's centre line ``[[x, y], ...]`` [m] in driving order (a straight
+            road has two points; more make it bend).
+        lanes: Number of lanes, all in the direction of travel.
+        lane_width: Lane width [m].
+        speed_limit: Speed limit [m/s].
+        flow: Vehicles entering per hour, over all lanes [veh/h].
+        warmup: Simulated time before the recording starts [s], so the road fills.
+        observe_from: Start of the observed stretch along the road [m].
+        observe_to: End of the observed stretch [m] (0: up to 100 m before the road's end).
+        vtype: Further SUMO vType attributes of the traffic (e.g. ``speedFactor``,
+            ``lcSpeedGain``), as SUMO spells them.
+    """
+
+    points: tuple[tuple[float, ...], ...] = ((0.0, 0.0), (3000.0, 0.0))
+    lanes: int = 4
+    lane_width: float = 3.5
+    speed_limit: float = 33.33
+    flow: float = 3000.0
+    warmup: float = 120.0
+    observe_from: float = 100.0
+    observe_to: float = 0.0
+    vtype: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.points) < 2 or any(len(p) != 2 for p in self.points):
+            raise ValueError(f"points must hold at least two [x, y] pairs; got {self.points!r}")
+        if self.lanes < 1:
+            raise ValueError(f"lanes must be >= 1; got {self.lanes!r}")
+        for name in ("lane_width", "speed_limit", "flow"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
+        for name in ("warmup", "observe_from", "observe_to"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)!r}")
 
 
 EGO_DRIVERS = ("idm", "idle")
@@ -144,9 +227,11 @@ class Scenario:
 
     Attributes:
         scenario: Scenario name; results go to ``results/<scenario>/``.
-        env: highway-env environment id, e.g. ``highway-v0`` or ``merge-v0``.
-        lane_change: Lane-change duration settings.
+        lane_change: Lane-change settings.
         noise: Measurement noise levels.
+        simulator: ``highway-env`` or ``sumo``.
+        env: highway-env environment id, e.g. ``highway-v0`` or ``merge-v0``.
+        sumo: The SUMO road and traffic (``simulator = "sumo"``).
         description: Free text.
         env_config: highway-env configuration overrides (unknown keys are rejected).
         bank: Bank parameters.
@@ -159,6 +244,7 @@ class Scenario:
         sensor_range: Range of the ego's sensor [m].
         ego: How the ego drives while it records: ``idm`` (highway-env's IDM/MOBIL, like the
             traffic) or ``idle`` (highway-env's IDLE meta-action: it keeps its lane and speed).
+            A SUMO scenario has no ego: its sensor sees the whole observed stretch.
         warmup: Seconds a vehicle is tracked before its lane changes and alarms count.
         grace: Seconds after a lane change's end before straight driving counts again.
         threshold: Detection threshold.
@@ -167,9 +253,11 @@ class Scenario:
     """
 
     scenario: str
-    env: str
     lane_change: tuple[LaneChangeSetting, ...]
     noise: tuple[NoiseLevel, ...]
+    simulator: str = "highway-env"
+    env: str = ""
+    sumo: SumoRoad | None = None
     description: str = ""
     env_config: dict[str, Any] = field(default_factory=dict)
     bank: ManeuverBankConfig = field(default_factory=ManeuverBankConfig)
@@ -188,6 +276,18 @@ class Scenario:
     calibration_seeds: int = 10
 
     def __post_init__(self) -> None:
+        if self.simulator not in SIMULATORS:
+            raise ValueError(f"simulator must be one of {SIMULATORS}; got {self.simulator!r}")
+        if self.simulator == "highway-env" and (not self.env or self.sumo is not None):
+            raise ValueError("a highway-env scenario needs env (e.g. env = \"highway-v0\") "
+                             "and takes no [sumo] table")
+        if self.simulator == "sumo":
+            if (self.sumo is None or self.env or self.env_config or self.actors or self.expect
+                    or self.ego != "idm"):
+                raise ValueError("a sumo scenario needs a [sumo] table and takes no env, "
+                                 "env_config, actors, expect or ego (it has no ego)")
+        for setting in self.lane_change:
+            setting.check_for(self.simulator)
         for name in ("duration", "frequency", "sensor_range"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
