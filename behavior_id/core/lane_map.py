@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from behavior_id.core.argument_checks import finite, float_array, show
 from behavior_id.core.reference_path import ReferencePath
@@ -119,6 +120,114 @@ class SlotGeometry:
     bend: np.ndarray
 
 
+# -- compiled queries -------------------------------------------------------------------------
+# The lane rule asks these of every track at every step; one compiled pass over tracks x lanes
+# replaced a NumPy call per lane, which cost most of a replay's step. The lanes' stations and
+# values are concatenated, lane j owning entries offsets[j] .. offsets[j + 1] - 1.
+
+
+@njit(cache=True)
+def _lane_at(j, s, offsets, stations, values, out):
+    """Lane ``j``'s centre, width, slope and bend at station ``s`` into ``out`` (4,).
+
+    Linear between its stations, its end values beyond them (as ``numpy.interp``).
+    """
+    lo, hi = offsets[j], offsets[j + 1] - 1
+    if hi == lo or s <= stations[lo]:
+        k, f = lo, 0.0
+    elif s >= stations[hi]:
+        k, f = hi, 0.0
+    else:
+        a, b = lo, hi  # stations[a] <= s < stations[b]
+        while b - a > 1:
+            mid = (a + b) // 2
+            if stations[mid] <= s:
+                a = mid
+            else:
+                b = mid
+        k, f = a, (s - stations[a]) / (stations[a + 1] - stations[a])
+    for q in range(4):
+        v = values[q, k]
+        out[q] = v if f == 0.0 else v + f * (values[q, k + 1] - v)
+
+
+@njit(cache=True)
+def _lanes_at(s, offsets, stations, values, start, end, bounded, centre, width, covers):
+    """Every lane's centre, width and existence at each station: (n, L) each."""
+    lanes = len(start)
+    out = np.empty(4)
+    for i in range(len(s)):
+        for j in range(lanes):
+            _lane_at(j, s[i], offsets, stations, values, out)
+            centre[i, j], width[i, j] = out[0], out[1]
+            covers[i, j] = (not bounded) or (start[j] <= s[i] <= end[j])
+
+
+@njit(cache=True)
+def _nearest_kernel(s, d, offsets, stations, values, start, end, bounded, row, shift):
+    """The nearest slot of each position (see :meth:`LaneMap.nearest_slot`)."""
+    lanes = len(start)
+    c = np.empty(lanes)
+    w = np.empty(lanes)
+    cov = np.empty(lanes, dtype=np.bool_)
+    out = np.empty(4)
+    for i in range(len(s)):
+        any_cov = False
+        for j in range(lanes):
+            _lane_at(j, s[i], offsets, stations, values, out)
+            c[j], w[j] = out[0], out[1]
+            cov[j] = (not bounded) or (start[j] <= s[i] <= end[j])
+            any_cov = any_cov or cov[j]
+        best, gap = 0, np.inf
+        for j in range(lanes):
+            if (cov[j] or not any_cov) and abs(d[i] - c[j]) < gap:
+                best, gap = j, abs(d[i] - c[j])
+        cb, wb = c[best], w[best]
+        beyond_left, beyond_right = True, True
+        for j in range(lanes):
+            if cov[j] or not any_cov:
+                if c[j] > cb + 0.5 * wb:
+                    beyond_left = False
+                if c[j] < cb - 0.5 * wb:
+                    beyond_right = False
+        k = np.rint((d[i] - cb) / wb)
+        row[i] = best
+        shift[i] = int(k) if (k > 0 and beyond_left) or (k < 0 and beyond_right) else 0
+
+
+@njit(cache=True)
+def _geometry_kernel(s, row, shift, offsets, stations, values, centre, width, slope, bend):
+    """Centre, width, slope and bend of each slot at its station."""
+    out = np.empty(4)
+    for i in range(len(s)):
+        _lane_at(row[i], s[i], offsets, stations, values, out)
+        centre[i] = out[0] + shift[i] * out[1]
+        width[i], slope[i], bend[i] = out[1], out[2], out[3]
+
+
+@njit(cache=True)
+def _neighbour_kernel(s, row, shift, side, offsets, stations, values, start, end, bounded,
+                      new_row, new_shift):
+    """The slot beside each slot on ``side`` (see :meth:`LaneMap.neighbour_slot`)."""
+    lanes = len(start)
+    out = np.empty(4)
+    for i in range(len(s)):
+        _lane_at(row[i], s[i], offsets, stations, values, out)
+        c, w = out[0], out[1]
+        best, gap = -1, np.inf
+        for j in range(lanes):
+            if bounded and not (start[j] <= s[i] <= end[j]):
+                continue
+            _lane_at(j, s[i], offsets, stations, values, out)
+            ahead = side * (out[0] - c)
+            if ahead > 0.5 * w and ahead < gap:
+                best, gap = j, ahead
+        if best >= 0 and shift[i] == 0:
+            new_row[i], new_shift[i] = best, 0
+        else:  # back towards the road from a virtual slot, or further out
+            new_row[i], new_shift[i] = row[i], shift[i] + side
+
+
 class LaneMap:
     """A road: its reference path and its lanes (see the module docstring).
 
@@ -144,6 +253,17 @@ class LaneMap:
         self.lane_ids = np.array(ids, dtype=np.int64)
         self._row = {lane_id: i for i, lane_id in enumerate(ids)}
         self._bounded = any(np.isfinite(lane.start) or np.isfinite(lane.end) for lane in lanes)
+        counts = [1 if lane.constant else len(lane.s) for lane in lanes]
+        self._offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._stations = np.concatenate([lane.s[:k] for lane, k in zip(lanes, counts,
+                                                                       strict=True)])
+        self._values = np.ascontiguousarray(np.concatenate(
+            [np.stack([lane.centre[:k], lane.width[:k],
+                       lane.slope[:k] if k > 1 else np.zeros(1),
+                       lane.bend[:k] if k > 1 else np.zeros(1)])
+             for lane, k in zip(lanes, counts, strict=True)], axis=1))
+        self._start = np.array([lane.start for lane in lanes], dtype=np.float64)
+        self._end = np.array([lane.end for lane in lanes], dtype=np.float64)
 
     @classmethod
     def straight(cls, centres: Sequence[float], widths: Sequence[float] | float,
@@ -201,15 +321,12 @@ class LaneMap:
 
         Also returns ``covers`` ``(n, L)``: whether the lane exists there.
         """
-        s = np.asarray(s, dtype=np.float64).reshape(-1)
+        s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
         n, count = len(s), len(self.lanes)
         centre, width = np.empty((n, count)), np.empty((n, count))
-        covers = np.ones((n, count), dtype=bool)
-        for j, lane in enumerate(self.lanes):
-            c, w, _, _ = lane.at(s)
-            centre[:, j], width[:, j] = c, w
-            if self._bounded:
-                covers[:, j] = lane.covers(s)
+        covers = np.empty((n, count), dtype=bool)
+        _lanes_at(s, self._offsets, self._stations, self._values, self._start, self._end,
+                  self._bounded, centre, width, covers)
         return centre, width, covers
 
     def travel_centres(self, s: float) -> np.ndarray:
@@ -227,55 +344,38 @@ class LaneMap:
         Returns:
             Lane rows ``(n,)`` (indices into :attr:`lanes`) and shifts ``(n,)``.
         """
-        s = np.asarray(s, dtype=np.float64).reshape(-1)
-        d = np.asarray(d, dtype=np.float64).reshape(-1)
-        centre, width, covers = self.centres_at(s)
-        if self._bounded:
-            covers |= ~covers.any(axis=1, keepdims=True)
-        gap = np.where(covers, np.abs(d[:, None] - centre), np.inf)
-        row = np.argmin(gap, axis=1)
-        take = np.arange(len(s))
-        c, w = centre[take, row], width[take, row]
-        offset = (d - c) / w
-        # only beyond an edge: no lane on that side
-        beyond_left = ~np.any(covers & (centre > c[:, None] + 0.5 * w[:, None]), axis=1)
-        beyond_right = ~np.any(covers & (centre < c[:, None] - 0.5 * w[:, None]), axis=1)
-        shift = np.round(offset)
-        shift = np.where(((shift > 0) & beyond_left) | ((shift < 0) & beyond_right), shift, 0.0)
-        return row.astype(np.int64), shift.astype(np.int64)
+        s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+        d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1)
+        row, shift = np.empty(len(s), dtype=np.int64), np.empty(len(s), dtype=np.int64)
+        _nearest_kernel(s, d, self._offsets, self._stations, self._values, self._start,
+                        self._end, self._bounded, row, shift)
+        return row, shift
 
     def slot_geometry(self, s: np.ndarray, row: np.ndarray, shift: np.ndarray) -> SlotGeometry:
         """Centre, width, slope and bend of slots ``(row, shift)`` at stations ``s``."""
-        s = np.asarray(s, dtype=np.float64).reshape(-1)
-        row = np.asarray(row, dtype=np.int64).reshape(-1)
-        shift = np.asarray(shift, dtype=np.float64).reshape(-1)
-        centre, width = np.empty(len(s)), np.empty(len(s))
-        slope, bend = np.empty(len(s)), np.empty(len(s))
-        for j in np.unique(row).tolist():
-            mine = row == j
-            c, w, g, b = self.lanes[j].at(s[mine])
-            centre[mine], width[mine], slope[mine], bend[mine] = c + shift[mine] * w, w, g, b
+        s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+        row = np.ascontiguousarray(row, dtype=np.int64).reshape(-1)
+        shift = np.ascontiguousarray(shift, dtype=np.int64).reshape(-1)
+        n = len(s)
+        centre, width, slope, bend = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        _geometry_kernel(s, row, shift, self._offsets, self._stations, self._values, centre,
+                         width, slope, bend)
         return SlotGeometry(centre, width, slope, bend)
 
     def neighbour_slot(self, s: np.ndarray, row: np.ndarray, shift: np.ndarray, side: int
                        ) -> tuple[np.ndarray, np.ndarray]:
         """The slot beside each slot on ``side`` (+1 left, -1 right), at stations ``s``.
 
-        A lane of the map whose centre lies more than half the slot's width to that side,
-        the nearest such; otherwise, and from a virtual slot, the next virtual slot.
+        A lane of the map that exists there and whose centre lies more than half the slot's
+        width to that side, the nearest such; otherwise, and from a virtual slot, the next
+        virtual slot.
         """
         if side not in (1, -1):
             raise ValueError(f"side must be +1 or -1; got {side!r}")
-        s = np.asarray(s, dtype=np.float64).reshape(-1)
-        row = np.asarray(row, dtype=np.int64).reshape(-1)
-        shift = np.asarray(shift, dtype=np.int64).reshape(-1)
-        centre, width, covers = self.centres_at(s)
-        take = np.arange(len(s))
-        c, w = centre[take, row], width[take, row]
-        beside = covers & (side * (centre - c[:, None]) > 0.5 * w[:, None])
-        gap = np.where(beside, side * (centre - c[:, None]), np.inf)
-        nearest = np.argmin(gap, axis=1)
-        real = beside.any(axis=1) & (shift == 0)
-        # back towards the road from a virtual slot, or further out
-        return (np.where(real, nearest, row).astype(np.int64),
-                np.where(real, 0, shift + side).astype(np.int64))
+        s = np.ascontiguousarray(s, dtype=np.float64).reshape(-1)
+        row = np.ascontiguousarray(row, dtype=np.int64).reshape(-1)
+        shift = np.ascontiguousarray(shift, dtype=np.int64).reshape(-1)
+        new_row, new_shift = np.empty(len(s), dtype=np.int64), np.empty(len(s), dtype=np.int64)
+        _neighbour_kernel(s, row, shift, side, self._offsets, self._stations, self._values,
+                          self._start, self._end, self._bounded, new_row, new_shift)
+        return new_row, new_shift

@@ -64,11 +64,13 @@ class MeasurementNoise:
         white = self.rng.standard_normal((k, 2)) * self.model.white_std
         steps = self.rng.standard_normal((k, 2)) * (self.model.brownian_std * np.sqrt(dt))
         dropped = self.rng.random(k) < self.model.dropout
-        walk = np.empty((k, 2))
-        for i, vid in enumerate(ids.tolist()):  # per-vehicle state only, no filtering here
-            walk[i] = self._walk.get(vid, 0.0) + steps[i]
-            self._walk[vid] = walk[i]
-        z = positions + white + walk
+        z = positions + white
+        if self.model.brownian_std > 0:  # each vehicle's walk goes on from where it was
+            walk = np.empty((k, 2))
+            for i, vid in enumerate(ids.tolist()):  # per-vehicle state only, no filtering here
+                walk[i] = self._walk.get(vid, 0.0) + steps[i]
+                self._walk[vid] = walk[i]
+            z = z + walk
         z[dropped] = np.nan
         return z
 

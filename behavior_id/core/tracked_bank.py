@@ -72,22 +72,31 @@ class TrackedBank:
         """
         ids = np.asarray(ids, dtype=np.int64)
         z = np.asarray(z, dtype=np.float64)
-        if z.shape != (len(ids), 2) or len(np.unique(ids)) != len(ids):
+        order = np.argsort(ids, kind="stable")
+        ordered = ids[order]
+        if z.shape != (len(ids), 2) or np.any(ordered[1:] == ordered[:-1]):
             raise ValueError(f"ids must be unique and z of shape ({len(ids)}, 2); "
                              f"got ids {ids.tolist()} and z {z.shape}")
         sign = np.ones(len(ids)) if direction is None else np.asarray(direction, np.float64)
         if sign.shape != (len(ids),) or not np.all(np.abs(sign) == 1):
             raise ValueError(f"direction must hold +1 or -1 per vehicle ({len(ids)}); "
                              f"got {np.asarray(direction).tolist()}")
-        keep = np.isin(self.ids, ids)
-        if not keep.all():
-            self.bank.keep_tracks(keep)
-            self.ids, self.slots = self.ids[keep], self.slots[keep]
-        # new ids need a first measurement to be born; until then they are not tracked
-        new = ~np.isin(ids, self.ids) & ~np.isnan(z).any(axis=1)
-        row = {vid: i for i, vid in enumerate(ids.tolist())}
-        if self.ids.size:
-            self.bank.step(z[[row[vid] for vid in self.ids.tolist()]])
+        if np.array_equal(self.ids, ids):  # the same vehicles as last step, in the same order
+            self.bank.step(z)
+            new = np.zeros(len(ids), dtype=bool)
+        else:
+            # where each track's id sits among the ids in view (sorted search, no Python loop)
+            at = np.minimum(np.searchsorted(ordered, self.ids), max(len(ids) - 1, 0))
+            keep = ordered[at] == self.ids if len(ids) else np.zeros(len(self.ids), bool)
+            if not keep.all():
+                self.bank.keep_tracks(keep)
+                self.ids, self.slots, at = self.ids[keep], self.slots[keep], at[keep]
+            # new ids need a first measurement to be born; until then they are not tracked
+            known = np.zeros(len(ids), dtype=bool)
+            known[order[at]] = True
+            new = ~known & ~np.isnan(z).any(axis=1)
+            if self.ids.size:
+                self.bank.step(z[order[at]])
         if new.any():
             x0 = np.zeros((int(new.sum()), 4))
             x0[:, 0], x0[:, 1], x0[:, 2] = z[new, 0], sign[new] * self.initial_speed, z[new, 1]

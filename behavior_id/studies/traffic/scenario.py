@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from behavior_id.config_loading import build_from_file
@@ -17,11 +18,18 @@ from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.maneuver_bank import ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.reference_path import ReferencePath
 from behavior_id.core.risk_map import ACTIONS
-
 
 SIMULATORS = ("highway-env", "sumo")
 SUMO_MODELS = ("SL2015", "LC2013")
+
+
+#: The SUMO keys of a lane-change setting per model, and their defaults.
+SUMO_MODEL_KEYS = {"SL2015": {"lateral_resolution": 0.8, "max_speed_lat": 1.0, "lc_sigma": 0.0},
+                   "LC2013": {"duration": 5.0}}
+#: vType attributes the testbed writes itself (from the lane-change setting).
+SUMO_VTYPE_OWN = ("id", "laneChangeModel", "maxSpeedLat", "lcSigma")
 
 
 @dataclass(frozen=True)
@@ -31,28 +39,34 @@ class LaneChangeSetting:
     highway-env takes the lateral time constants of its controller; SUMO takes its
     lane-change model: the sublane model ``SL2015`` (continuous lateral motion at up to
     ``max_speed_lat``, lateral imperfection ``lc_sigma``, on sublanes of
-    ``lateral_resolution``) or ``LC2013`` (a lateral ramp over ``duration``).
+    ``lateral_resolution``) or ``LC2013`` with SUMO's continuous lane change (a lateral ramp
+    at constant lateral speed over ``duration``: ``lane width / duration``).
+
+    Each SUMO key belongs to one model (:data:`SUMO_MODEL_KEYS`); absent, it takes that model's
+    default, and it stays ``None`` for the other model and for highway-env, which reject it.
 
     Attributes:
         name: Name used in the tables (e.g. ``fast``, ``realistic``, ``sl2015``).
         tau_lateral: highway-env: lateral position time constant [s] (its default is 0.6).
         tau_heading: highway-env: heading time constant [s] (its default is 0.2).
         model: SUMO: ``SL2015`` or ``LC2013``.
-        lateral_resolution: SUMO, SL2015: sublane width [m] (``--lateral-resolution``).
+        lateral_resolution: SUMO, SL2015: sublane width [m] (``--lateral-resolution``),
+            at most the lane width; default 0.8.
         max_speed_lat: SUMO, SL2015: the vehicles' largest lateral speed [m/s]
-            (``maxSpeedLat``).
-        lc_sigma: SUMO, SL2015: lateral positioning imperfection [m] (``lcSigma``).
-        duration: SUMO, LC2013: the lane change's duration [s] (``--lanechange.duration``).
+            (``maxSpeedLat``); default 1.0.
+        lc_sigma: SUMO, SL2015: lateral positioning imperfection [m] (``lcSigma``); default 0.
+        duration: SUMO, LC2013: the lane change's duration [s] (``--lanechange.duration``),
+            at least one step; default 5.0.
     """
 
     name: str
     tau_lateral: float | None = None
     tau_heading: float | None = None
     model: str | None = None
-    lateral_resolution: float = 0.8
-    max_speed_lat: float = 1.0
-    lc_sigma: float = 0.0
-    duration: float = 5.0
+    lateral_resolution: float | None = None
+    max_speed_lat: float | None = None
+    lc_sigma: float | None = None
+    duration: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("tau_lateral", "tau_heading"):
@@ -61,10 +75,22 @@ class LaneChangeSetting:
                 raise ValueError(f"{name} must be > 0; got {value!r}")
         if self.model is not None and self.model not in SUMO_MODELS:
             raise ValueError(f"model must be one of {SUMO_MODELS}; got {self.model!r}")
+        own = SUMO_MODEL_KEYS.get(self.model, {})
+        for keys in SUMO_MODEL_KEYS.values():
+            for key in keys:
+                value = getattr(self, key)
+                if key not in own:
+                    if value is not None:
+                        owner = "SL2015" if key in SUMO_MODEL_KEYS["SL2015"] else "LC2013"
+                        raise ValueError(f"lane_change {self.name!r}: {key} is a setting of "
+                                         f"model = \"{owner}\"; got model = {self.model!r}")
+                elif value is None:
+                    object.__setattr__(self, key, own[key])
         for name in ("lateral_resolution", "max_speed_lat", "duration"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")
-        if not self.lc_sigma >= 0:
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be > 0; got {value!r}")
+        if self.lc_sigma is not None and not self.lc_sigma >= 0:
             raise ValueError(f"lc_sigma must be >= 0; got {self.lc_sigma!r}")
 
     def check_for(self, simulator: str) -> None:
@@ -82,22 +108,35 @@ class LaneChangeSetting:
                              f"LC2013), not tau_lateral or tau_heading")
 
 
+#: Distance [m] before the road's end where the observed stretch ends by default.
+SUMO_END_MARGIN = 100.0
+
+
 @dataclass(frozen=True)
 class SumoRoad:
-    """A SUMO road and its traffic, built at run time (``netconvert``, :mod:`.sumo_traffic`).
+    """A SUMO road and its traffic, built at run time (:mod:`behavior_id.adapters.sumo_network`).
+
+    The road is one-way, its lanes parallel: ``points`` is the centre line of lane 0, SUMO's
+    rightmost lane, and lane ``k`` lies ``k lane_width`` to its left (ISO 8855). That line is
+    the road frame's reference: on a straight road from the origin along +x the road frame is
+    the world frame. A bend is a polyline (a finely sampled arc for a smooth one).
 
     Attributes:
-        points: The road's centre line ``[[x, y], ...]`` [m] in driving order (a straight
-            road has two points; more make it bend).
+        points: The centre line of lane 0 ``[[x, y], ...]`` [m] in driving order (a straight
+            road has two points; more make it bend, by less than 120 degrees at a vertex).
         lanes: Number of lanes, all in the direction of travel.
         lane_width: Lane width [m].
-        speed_limit: Speed limit [m/s].
+        speed_limit: Speed limit [m/s]; each vehicle drives at its own multiple of it (SUMO's
+            ``speedFactor``, by default normal with mean 1 and deviation 0.1).
         flow: Vehicles entering per hour, over all lanes [veh/h].
-        warmup: Simulated time before the recording starts [s], so the road fills.
+        warmup: Simulated time before the recording starts [s], so the road fills (about its
+            length over the speed limit).
         observe_from: Start of the observed stretch along the road [m].
-        observe_to: End of the observed stretch [m] (0: up to 100 m before the road's end).
+        observe_to: End of the observed stretch [m] (0: :data:`SUMO_END_MARGIN` before the
+            road's end).
         vtype: Further SUMO vType attributes of the traffic (e.g. ``speedFactor``,
-            ``lcSpeedGain``), as SUMO spells them.
+            ``lcSpeedGain``), as SUMO spells them; SUMO checks them against its schema when
+            it loads them. The lane-change setting writes :data:`SUMO_VTYPE_OWN` itself.
     """
 
     points: tuple[tuple[float, ...], ...] = ((0.0, 0.0), (3000.0, 0.0))
@@ -113,6 +152,7 @@ class SumoRoad:
     def __post_init__(self) -> None:
         if len(self.points) < 2 or any(len(p) != 2 for p in self.points):
             raise ValueError(f"points must hold at least two [x, y] pairs; got {self.points!r}")
+        ReferencePath(np.asarray(self.points, dtype=np.float64))  # validates the polyline
         if self.lanes < 1:
             raise ValueError(f"lanes must be >= 1; got {self.lanes!r}")
         for name in ("lane_width", "speed_limit", "flow"):
@@ -121,6 +161,30 @@ class SumoRoad:
         for name in ("warmup", "observe_from", "observe_to"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)!r}")
+        start, end = self.observed
+        if not start < end <= self.length:
+            raise ValueError(f"the observed stretch {start!r} .. {end!r} m must be non-empty "
+                             f"and on the road (length {self.length:.6g} m; observe_to = 0 "
+                             f"ends it {SUMO_END_MARGIN:g} m before the end)")
+        for key, value in self.vtype.items():
+            if key in SUMO_VTYPE_OWN:
+                raise ValueError(f"vtype.{key} is written by the testbed from the lane-change "
+                                 f"setting; remove it")
+            if not isinstance(value, str | int | float):
+                raise ValueError(f"vtype.{key} = {value!r}: expected a string, number or "
+                                 f"boolean")
+
+    @property
+    def length(self) -> float:
+        """Length of the road along lane 0 [m]."""
+        return float(np.sum(np.hypot(*np.diff(np.asarray(self.points, dtype=np.float64),
+                                                axis=0).T)))
+
+    @property
+    def observed(self) -> tuple[float, float]:
+        """The observed stretch ``(start, end)`` along the road [m]."""
+        end = self.observe_to if self.observe_to > 0 else self.length - SUMO_END_MARGIN
+        return float(self.observe_from), float(end)
 
 
 EGO_DRIVERS = ("idm", "idle")
@@ -281,13 +345,22 @@ class Scenario:
         if self.simulator == "highway-env" and (not self.env or self.sumo is not None):
             raise ValueError("a highway-env scenario needs env (e.g. env = \"highway-v0\") "
                              "and takes no [sumo] table")
-        if self.simulator == "sumo":
-            if (self.sumo is None or self.env or self.env_config or self.actors or self.expect
-                    or self.ego != "idm"):
-                raise ValueError("a sumo scenario needs a [sumo] table and takes no env, "
-                                 "env_config, actors, expect or ego (it has no ego)")
+        if self.simulator == "sumo" and (self.sumo is None or self.env or self.env_config
+                                         or self.actors or self.expect or self.ego != "idm"):
+            raise ValueError("a sumo scenario needs a [sumo] table and takes no env, "
+                             "env_config, actors, expect or ego (it has no ego)")
         for setting in self.lane_change:
             setting.check_for(self.simulator)
+            if self.simulator != "sumo" or not self.frequency > 0:
+                continue
+            if setting.model == "SL2015" and setting.lateral_resolution > self.sumo.lane_width:
+                raise ValueError(f"lane_change {setting.name!r}: lateral_resolution = "
+                                 f"{setting.lateral_resolution!r} must be at most the lane "
+                                 f"width ({self.sumo.lane_width!r} m)")
+            if setting.model == "LC2013" and setting.duration < 1.0 / self.frequency:
+                raise ValueError(f"lane_change {setting.name!r}: duration = "
+                                 f"{setting.duration!r} must be at least one step "
+                                 f"({1.0 / self.frequency:g} s)")
         for name in ("duration", "frequency", "sensor_range"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)!r}")

@@ -27,31 +27,60 @@ DETECTION_COLUMNS = ["vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s",
 def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
              truth: pd.DataFrame, lane_width: float
              ) -> tuple[pd.DataFrame, dict[str, float], np.ndarray, pd.Series]:
-    """Score one variant on one episode.
+    """Score one variant on one simulated episode, with the simulator's intent truth.
 
     Straight driving, where false alarms are counted, is every estimate row whose vehicle
     targets no other lane and is within 0.1 lane widths of its lane's centre (from the
     simulator), outside any lane-change event and its grace period, after the track's warm-up.
+    Aborted events are not scored, but their windows are not straight driving either.
 
     Returns:
-        Per-event detections, false-alarm and error counts ``{"alarms", "straight_min",
-        "position_sq_err", "position_n"}`` (the squared position error [m^2] summed over the
-        estimate rows after each track's warm-up, and their number), the step-level
-        confusion counts, and the true model index per estimate row.
+        As :func:`score`.
     """
-    dt, warmup = scenario.dt, round(scenario.warmup * scenario.frequency)
-    grace = round(scenario.grace * scenario.frequency)
+    at = truth.set_index(["vehicle", "step"]).reindex(
+        pd.MultiIndex.from_arrays([estimates["vehicle"].to_numpy(),
+                                   estimates["step"].to_numpy()]))
+    straight = ((at["side"].to_numpy() == 0)
+                & (np.abs(at["target_offset"].to_numpy()) <= 0.1 * lane_width))
+    return score(estimates, at[["x", "y"]].to_numpy(), events.assign(scored=~events["aborted"]),
+                 straight, scenario.dt, round(scenario.warmup * scenario.frequency),
+                 round(scenario.grace * scenario.frequency), scenario.threshold)
+
+
+def score(estimates: pd.DataFrame, true_xy: np.ndarray, events: pd.DataFrame,
+          straight: np.ndarray, dt: float, warmup: int, grace: int, threshold: float
+          ) -> tuple[pd.DataFrame, dict[str, float], np.ndarray, pd.Series]:
+    """Score one variant's estimates against truth events.
+
+    Args:
+        estimates: The variant's table (``step``, ``vehicle``, the weights and ``x_est``,
+            ``y_est``), sorted by vehicle and step.
+        true_xy: True road-frame positions ``(n, 2)`` of the estimate rows.
+        events: Truth events: ``vehicle``, ``onset``, ``crossing`` (-1: none), ``end`` (steps),
+            ``direction`` (+1 left, -1 right) and ``scored`` (lane changes to detect; the
+            others only leave straight driving).
+        straight: Mask ``(n,)`` of the estimate rows that may count as straight driving;
+            every event's window from its onset to ``grace`` steps after its end, and each
+            track's first ``warmup`` steps, are taken out of it here.
+        dt: Sampling time [s].
+        warmup, grace: In steps.
+        threshold: Detection threshold.
+
+    Returns:
+        Per-event detections (:data:`DETECTION_COLUMNS`), false-alarm and error counts
+        ``{"alarms", "straight_min", "position_sq_err", "position_n"}`` (the squared
+        position error [m^2] summed over the estimate rows after each track's warm-up, and
+        their number), the step-level confusion counts, and the true model index per
+        estimate row.
+    """
     weights_all = estimates[["p_straight", "p_left", "p_right"]].to_numpy()
     vehicles = estimates["vehicle"].to_numpy()
     steps = estimates["step"].to_numpy()
     true_model = np.zeros(len(estimates), dtype=np.int64)
-    at = truth.set_index(["vehicle", "step"]).reindex(
-        pd.MultiIndex.from_arrays([vehicles, steps]))
-    straight = ((at["side"].to_numpy() == 0)
-                & (np.abs(at["target_offset"].to_numpy()) <= 0.1 * lane_width))
+    straight = np.array(straight, dtype=bool)
     rows = []
-    starts = {v: i for i, v in reversed(list(enumerate(vehicles)))}
-    ends = {v: i + 1 for i, v in enumerate(vehicles)}
+    starts = {v: i for i, v in reversed(list(enumerate(vehicles.tolist())))}
+    ends = {v: i + 1 for i, v in enumerate(vehicles.tolist())}
     for event in events.itertuples():
         if event.vehicle not in starts:
             continue
@@ -59,18 +88,18 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
         first = steps[lo]
         in_window = (steps[lo:hi] >= event.onset) & (steps[lo:hi] <= event.end + grace)
         straight[lo:hi] &= ~in_window
-        if event.aborted:
+        if not event.scored:
             continue
         true_model[lo:hi][(steps[lo:hi] >= event.onset) & (steps[lo:hi] <= event.end)] = \
             model_of_direction(event.direction)
         tracked_for = event.onset - first
         latency, predicted = event_detections(weights_all[lo:hi], event.onset, event.end,
-                                              first, dt, scenario.threshold)
+                                              first, dt, threshold)
         truth = int(model_of_direction(event.direction))
         detected = latency[truth]
         crossing = event.crossing * dt if event.crossing >= 0 else np.nan
         rows.append({
-            "vehicle_id": int(event.vehicle), "maneuver": LABELS[truth],
+            "vehicle_id": event.vehicle, "maneuver": LABELS[truth],
             "onset_s": event.onset * dt, "crossing_s": crossing, "end_s": event.end * dt,
             "tracked_s": tracked_for * dt, "detected_s": event.onset * dt + detected,
             "latency_s": detected,
@@ -80,18 +109,19 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
             "predicted": LABELS[predicted] if predicted >= 0 else "none",
         })
     # alarms count after each track's warm-up
-    age = steps - steps[[starts[v] for v in vehicles]]
+    age = steps - steps[[starts[v] for v in vehicles.tolist()]]
     straight &= age >= warmup
     alarms = 0
     for v in starts:
         lo, hi = starts[v], ends[v]
-        alarms += false_alarms(weights_all[lo:hi], straight[lo:hi], scenario.threshold)
+        alarms += false_alarms(weights_all[lo:hi], straight[lo:hi], threshold)
     counts = confusion(true_model[age >= warmup], weights_all[age >= warmup])
     # |p_est - p|^2 = (x_est - x)^2 + (y_est - y)^2 over the rows after the warm-up
-    error = (estimates[["x_est", "y_est"]].to_numpy() - at[["x", "y"]].to_numpy())[age >= warmup]
+    error = (estimates[["x_est", "y_est"]].to_numpy() - true_xy)[age >= warmup]
     return (pd.DataFrame(rows, columns=DETECTION_COLUMNS),
             {"alarms": alarms, "straight_min": straight.sum() * dt / 60,
-             "position_sq_err": float(np.sum(error ** 2)), "position_n": len(error)}, counts,
+             "position_sq_err": float(np.nansum(error ** 2)),
+             "position_n": int(np.isfinite(error).all(axis=1).sum())}, counts,
             pd.Series(true_model, index=estimates.index))
 
 
@@ -99,9 +129,23 @@ def _quantile(values: pd.Series, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else np.nan
 
 
-def summarize(events: pd.DataFrame, alarms: pd.DataFrame) -> pd.DataFrame:
-    """One row per lane-change setting, noise level, variant and maneuver (and ``all``)."""
-    keys = ["setting", "noise", "variant"]
+def summarize(events: pd.DataFrame, alarms: pd.DataFrame,
+              keys: tuple[str, ...] = ("setting", "noise", "variant")) -> pd.DataFrame:
+    """One row per cell of ``keys`` (lane-change setting, noise level, variant) and maneuver.
+
+    Args:
+        events: Detection rows (:data:`DETECTION_COLUMNS`) tagged with ``keys``.
+        alarms: One row per scored episode and variant, tagged with ``keys``: ``alarms``,
+            ``straight_min``, ``position_sq_err``, ``position_n`` (:func:`score`).
+        keys: The columns that make a cell.
+
+    Returns:
+        Per cell and maneuver (``left``, ``right`` and ``all``): events, identified %, before
+        the crossing %, latency median with p10 and p90, within 0.5 s and 1 s %, misclassified
+        %, median lead before the crossing, false alarms per vehicle-minute of straight
+        driving, straight vehicle-minutes and the position RMSE.
+    """
+    keys = list(keys)
     table = []
     for key, group in alarms.groupby(keys, sort=False):
         ev = events.merge(pd.DataFrame([dict(zip(keys, key, strict=True))]), on=keys)
