@@ -1,22 +1,31 @@
 """The ``behavior-id`` command line: run experiment files, the demo, and benchmarks.
 
-Errors in files or arguments print one line, ``behavior-id: error: ...``, and exit with code 2.
+Errors in files or arguments print one line, ``behavior-id: error: ...``, and exit with code 2,
+before any work starts: the files are read, and every output path checked, first. Ctrl-C
+prints one line saying what was kept and how to resume, and exits with code 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from behavior_id.config_loading import ConfigError, load_toml
+from behavior_id.summary_table import markdown
 
 DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "experiments/paper_stage2.toml",
                     "experiments/asymmetry.toml", "experiments/mmae_vs_imm.toml",
                     "scenarios/cut_in_avoidable.toml",
                     "scenarios/cut_in_inevitable.toml", "scenarios/broken_down.toml",
                     "scenarios/parked_shoulder.toml", "scenarios/oncoming.toml")
+#: ``behavior-id plan``'s episodes per policy, as in the committed ``results/*/plan_*``.
+PLAN_EPISODES = 100
+#: Exit code after Ctrl-C (128 + SIGINT, as shells report it).
+INTERRUPTED = 130
 
 
 def _studies() -> dict:
@@ -29,10 +38,15 @@ def _studies() -> dict:
 def _load(path: str | Path) -> tuple[object, object]:
     """Parse an experiment or scenario file: ``(module, config)``."""
     data = load_toml(path)
+    if not data:
+        raise ConfigError(f"{path}: the file is empty (an experiment file sets study = "
+                          "\"...\", a scenario file sets scenario = \"...\")")
     if "scenario" in data:
         from behavior_id.studies import traffic
 
-        return traffic, traffic.load(path, data)
+        scenario = traffic.load(path, data)
+        _check_env_config(path, scenario)
+        return traffic, scenario
     kind = data.get("study")
     studies = _studies()
     if kind not in studies:
@@ -41,13 +55,185 @@ def _load(path: str | Path) -> tuple[object, object]:
     return studies[kind], studies[kind].load(path, data)
 
 
+def _check_env_config(path: str | Path, scenario: object) -> None:
+    """Reject a highway-env scenario's unknown ``env_config`` keys now, naming the file."""
+    if getattr(scenario, "simulator", "highway-env") != "highway-env":
+        return
+    from behavior_id.adapters.traffic_recording import make_env
+
+    try:
+        make_env(scenario.env, dict(scenario.env_config)).close()
+    except ValueError as error:
+        raise ConfigError(f"{path}: {error}") from error
+
+
+def _stem(path: Path) -> str:
+    name = path.name
+    for suffix in (".gz", ".csv", ".xml"):
+        name = name.removesuffix(suffix)
+    return name or "recording"
+
+
+def replay_file(path: Path, fmt: str | None, lanes: Path | None, noise: float, seed: int,
+                calibration: Path | None, out: Path, progress: bool):
+    """Read a recording (and a calibration), then replay it into ``out``; see ``replay``."""
+    from behavior_id.adapters.recordings import read
+    from behavior_id.studies import calibration_file
+    from behavior_id.studies.replay import replay
+
+    settings = (calibration_file.load(calibration) if calibration is not None
+                else calibration_file.Calibration())
+    try:
+        recordings = read(path, fmt, lanes)
+    except ValueError as error:  # the readers' one-line messages name the file
+        raise ConfigError(str(error)) from error
+    return replay(recordings, settings, out, noise_std=noise, seed=seed, source=path.name,
+                  progress=progress)
+
+
 def run_file(path: str | Path, out: str | Path | None, seeds: int | None,
-             progress: bool) -> Path:
-    """Run one experiment file; return the output folder."""
-    module, study = _load(path)
-    out_dir = Path(out) if out is not None else Path("results") / Path(path).stem
-    module.run(study, out_dir, seeds=seeds, progress=progress)
+             progress: bool, workers: int = 1) -> Path:
+    """Run one experiment file; return the output folder.
+
+    Args:
+        path: An experiment or scenario file.
+        out: Output folder (default ``results/<file stem>``).
+        seeds: Override of the file's number of seeds.
+        progress: Show progress bars.
+        workers: Local worker processes (scenario files only).
+
+    Raises:
+        ConfigError: If the file is bad, or ``workers`` > 1 for a file that is not a scenario.
+    """
+    return _run_loaded(path, *_load(path), out, seeds, progress, workers)
+
+
+def _run_loaded(path: str | Path, module: object, study: object, out: str | Path | None,
+                seeds: int | None, progress: bool, workers: int = 1) -> Path:
+    out_dir = Path(out) if out is not None else _default_out(path)
+    if workers == 1:
+        module.run(study, out_dir, seeds=seeds, progress=progress)
+    elif module.__name__.endswith(".traffic"):
+        module.run(study, out_dir, seeds=seeds, progress=progress, workers=workers)
+    else:
+        raise ConfigError(f"{path}: --workers applies to scenario files (the traffic studies); "
+                          "this is an experiment file")
     return out_dir
+
+
+def _default_out(path: str | Path) -> Path:
+    return Path("results") / Path(path).stem
+
+
+def output_folder(path: Path | str) -> Path:
+    """Check, before any work, that results can be written into the folder ``path``.
+
+    Raises:
+        ConfigError: If it is empty, an existing file, inside a file, or not writable.
+    """
+    text = str(path)
+    if not text.strip():
+        raise ConfigError("--out must name a folder; got an empty path")
+    folder = Path(text)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"--out {folder}: is a file, not a folder")
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"--out {folder}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {folder}: {probe} is not writable")
+    return folder
+
+
+def writable_folder(path: Path | str) -> Path:
+    """:func:`output_folder`, and a folder can really be made there (root ignores modes).
+
+    Raises:
+        ConfigError: As :func:`output_folder`, or if the nearest existing folder refuses a
+            new entry (a read-only or virtual file system such as ``/sys``).
+    """
+    folder = output_folder(path)
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".behavior-id-probe-", dir=probe))
+    except OSError as error:
+        raise ConfigError(f"--out {folder}: cannot write in {probe}: {error.strerror}"
+                          ) from None
+    return folder
+
+
+def output_file(path: Path | str, suffix: str) -> Path:
+    """Check, before any work, that the file ``path`` (ending in ``suffix``) can be written.
+
+    Raises:
+        ConfigError: If it is empty, has another suffix, is a folder, or its folder cannot be
+            written (see :func:`writable_folder`).
+    """
+    text = str(path)
+    if not text.strip():
+        raise ConfigError(f"--out must name a {suffix} file; got an empty path")
+    file = Path(text)
+    if file.suffix.lower() != suffix:
+        raise ConfigError(f"--out must name a {suffix} file; got {text!r}")
+    if file.is_dir():
+        raise ConfigError(f"--out {file}: is a folder, not a file")
+    try:
+        writable_folder(file.parent)
+    except ConfigError as error:
+        reason = str(error).split(": ", 1)[-1]
+        raise ConfigError(f"--out {file}: {reason}") from None
+    if file.exists() and not os.access(file, os.W_OK):
+        raise ConfigError(f"--out {file}: is not writable")
+    return file
+
+
+def _holds_results(folder: Path) -> bool:
+    return folder.is_dir() and any(not p.name.startswith(".") for p in folder.iterdir())
+
+
+def keep_reference(folder: Path, changed: Sequence[str], force: bool,
+                   marker: str | None = None) -> None:
+    """Refuse to overwrite the results in ``folder`` with a run of other settings.
+
+    The default output folders (``results/<file stem>``) hold the committed results, made with
+    each file's own settings. A run that changes them (``changed``, e.g. ``--seeds 2 (the
+    file: seeds = 200)``) writes there only with ``--force``; ``--out DIR`` writes elsewhere.
+
+    Args:
+        folder: The default output folder.
+        changed: The options that differ from the reference's settings, as text.
+        force: Overwrite all the same.
+        marker: The file that makes the reference (default: any file in ``folder``).
+
+    Raises:
+        ConfigError: If settings changed, ``folder`` holds results and ``force`` is not set.
+    """
+    held = (folder / marker).is_file() if marker else _holds_results(folder)
+    if changed and not force and held:
+        raise ConfigError(f"{folder}/ holds results made with the file's settings and "
+                          f"{', '.join(changed)} differs: pass --out DIR to write elsewhere, "
+                          "or --force to overwrite them")
+
+
+def _seeds_changed(seeds: int | None, study: object) -> list[str]:
+    own = getattr(study, "seeds", None)
+    if seeds is None or seeds == own:
+        return []
+    return [f"--seeds {seeds} (the file: seeds = {own})"]
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -60,6 +246,26 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
 def _scheduler_address(text: str) -> str:
     host, _, port = text.removeprefix("tcp://").rpartition(":")
     if not text.startswith("tcp://") or not host or not port.isdigit():
@@ -67,52 +273,134 @@ def _scheduler_address(text: str) -> str:
     return text
 
 
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("behavior-id")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        from behavior_id import __version__
+
+        return __version__
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default, unless its text already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or not action.option_strings or default is None
+                or default is False or default is argparse.SUPPRESS):
+            return text
+        shown = (" ".join(str(v) for v in default) if isinstance(default, list | tuple)
+                 else str(default))
+        return f"{text} (default: {shown.replace('%', '%%')})"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (exit code 2), like the file errors."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> None:
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit with code 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+NO_PROGRESS = "hide the progress bar"
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser."""
-    p = argparse.ArgumentParser(prog="behavior-id", description=(
+    p = _Parser(prog="behavior-id", description=(
         "Identify and predict the maneuvers of traffic participants with a bank of maneuver "
         "filters (MMAE), and write tables and figures."))
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run an experiment file (experiments/*.toml)")
-    run.add_argument("file", type=Path)
-    run.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
-    run.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
-    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    run = sub.add_parser("run", help="run an experiment file (experiments/*.toml) or a "
+                                     "scenario file (scenarios/*.toml)")
+    run.add_argument("file", type=Path, help="the experiment or scenario file")
+    run.add_argument("--out", help="output folder (default: results/<file stem>)")
+    run.add_argument("--seeds", type=_positive_int,
+                     help="override the number of seeds (default: the file's)")
+    run.add_argument("--workers", type=_positive_int, default=1,
+                     help="local processes for a scenario file's episodes (the tables are "
+                          "the same bytes with any number)")
+    run.add_argument("--force", action="store_true",
+                     help="let --seeds overwrite the results in the default output folder")
+    run.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
-    demo.add_argument("--seeds", type=_positive_int, help="override the number of seeds")
-    demo.add_argument("--no-progress", action="store_true")
+    demo.add_argument("--seeds", type=_positive_int,
+                      help="override the number of seeds (default: each file's); refused "
+                           "where results/ holds results, unless --force")
+    demo.add_argument("--force", action="store_true",
+                      help="let --seeds overwrite the committed results in results/")
+    demo.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     cal = sub.add_parser("calibrate", help="measure the lane-change shape (length L, lateral "
                                            "gains) at a scenario's speeds")
-    cal.add_argument("file", type=Path)
-    cal.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
-    cal.add_argument("--no-progress", action="store_true")
+    cal.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
+    cal.add_argument("--out", help="output folder (default: results/<file stem>)")
+    cal.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     plan = sub.add_parser("plan", help="compare the risk-aware planner (MMAE and constant-"
                                        "velocity predictions) with IDLE and random actions")
     plan.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
-    plan.add_argument("--episodes", type=_positive_int, default=100,
-                      help="episodes per policy (seeds 0 .. N-1)")
+    plan.add_argument("--episodes", type=_positive_int, default=PLAN_EPISODES,
+                      help="episodes per policy (seeds 0 .. N-1); each policy runs them all")
     plan.add_argument("--workers", type=_positive_int, default=1, help="local processes")
-    plan.add_argument("--policies", nargs="+", help="a subset of mmae, constant_velocity, "
-                                                    "idle, random")
-    plan.add_argument("--setting", help="lane-change setting (default the scenario's first)")
-    plan.add_argument("--noise", help="noise level (default the scenario's first)")
-    plan.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
-    plan.add_argument("--no-progress", action="store_true")
+    plan.add_argument("--policies", nargs="+",
+                      help="a subset of mmae, constant_velocity, idle, random (default: all "
+                           "four)")
+    plan.add_argument("--setting", help="lane-change setting (default: the scenario's first)")
+    plan.add_argument("--noise", help="noise level (default: the scenario's first)")
+    plan.add_argument("--out", help="output folder (default: results/<file stem>)")
+    plan.add_argument("--force", action="store_true",
+                      help="let other --episodes, --policies, --setting or --noise overwrite "
+                           "the plan results in the default output folder")
+    plan.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     sweep = sub.add_parser("sweep", help="run a parameter sweep (study = \"sweep\") on a local "
                                          "process pool or a Dask cluster")
     sweep.add_argument("file", type=Path, help="a sweep experiment file (experiments/*.toml)")
-    sweep.add_argument("--out", type=Path, help="output folder (default results/<file stem>)")
-    sweep.add_argument("--seeds", type=_positive_int, help="override the episodes per cell")
-    sweep.add_argument("--workers", type=_positive_int, help="local processes (default the "
-                                                             "file's workers)")
+    sweep.add_argument("--out", help="output folder (default: results/<file stem>)")
+    sweep.add_argument("--seeds", type=_positive_int,
+                       help="override the episodes per cell (default: the file's seeds)")
+    sweep.add_argument("--workers", type=_positive_int,
+                       help="local processes (default: the file's workers)")
     sweep.add_argument("--scheduler", type=_scheduler_address,
-                       help="run on the Dask cluster of this scheduler, tcp://HOST:PORT")
-    sweep.add_argument("--no-progress", action="store_true")
+                       help="run on the Dask cluster of this scheduler, tcp://HOST:PORT "
+                            "(default: the local pool)")
+    sweep.add_argument("--force", action="store_true",
+                       help="let --seeds overwrite the results in the default output folder")
+    sweep.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     render = sub.add_parser("render", help="render an episode of the MMAE planner as a GIF")
     render.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
-    render.add_argument("--out", type=Path, required=True, help="the GIF to write")
-    render.add_argument("--seed", type=int, default=0)
-    render.add_argument("--seconds", type=float, help="length (default the scenario's)")
+    render.add_argument("--out", required=True, help="the GIF to write (required)")
+    render.add_argument("--seed", type=_seed, default=0, help="the episode's seed, >= 0")
+    render.add_argument("--seconds", type=_positive_float,
+                        help="length [s] (default: the scenario's duration)")
+    render.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
+    replay = sub.add_parser("replay", help="identify the maneuvers in recorded trajectories "
+                                           "(CommonRoad, NGSIM, highD or road-frame CSV) and "
+                                           "score them against the lane changes their "
+                                           "positions show")
+    replay.add_argument("path", type=Path, help="the recording: a CommonRoad .xml, an NGSIM "
+                                                "trajectory file, a highD NN_tracks.csv or a "
+                                                "road-frame CSV")
+    replay.add_argument("--format", help="the recording's format: commonroad, ngsim, highd "
+                                         "or csv (default: told from the file)")
+    replay.add_argument("--lanes", type=Path, help="lane map of a road-frame CSV: a CSV with "
+                                                   "columns lane, centre, width")
+    replay.add_argument("--noise", type=_nonnegative_float, default=0.0,
+                        help="white position noise added before the bank [m] (default 0)")
+    replay.add_argument("--seed", type=int, default=0, help="seed of that noise (default 0)")
+    replay.add_argument("--calibration", type=Path,
+                        help="a calibration file (behavior-id calibrate); default: the "
+                             "built-in settings of the main bank")
+    replay.add_argument("--out", type=Path,
+                        help="output folder (default results/replay/<file stem>)")
+    replay.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop, the "
                                              "observer's overhead, the sweep's speed-up, and "
                                              "their memory")
@@ -124,42 +412,79 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--observer-vehicles", type=_positive_int, nargs="+",
                        default=[20, 50, 100],
                        help="vehicle counts for the observer overhead on highway-v0")
-    bench.add_argument("--observer-steps", type=_positive_int, default=100)
+    bench.add_argument("--observer-steps", type=_positive_int, default=100,
+                       help="highway-env steps timed per vehicle count")
     bench.add_argument("--sweep-cells", type=_positive_int, default=8,
                        help="episodes of the sweep timed with 1 and with 2 local workers")
-    bench.add_argument("--out", type=Path, default=Path("results/benchmarks"))
+    bench.add_argument("--out", default="results/benchmarks",
+                       help="output folder of the benchmark tables")
     soak = sub.add_parser("soak", help="an hour of simulated highway traffic through the "
                                        "observer, resident memory sampled every minute")
     soak.add_argument("--minutes", type=_positive_int, default=60, help="simulated minutes")
     soak.add_argument("--vehicles", type=_positive_int, default=30,
                       help="vehicles kept on the road besides the ego")
-    soak.add_argument("--sensor-range", type=float, default=100.0, help="[m]")
-    soak.add_argument("--out", type=Path, default=Path("results/benchmarks"))
-    soak.add_argument("--no-progress", action="store_true")
+    soak.add_argument("--sensor-range", type=float, default=100.0,
+                      help="the ego's sensor range [m]")
+    soak.add_argument("--out", default="results/benchmarks",
+                      help="output folder of the soak table")
+    soak.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     return p
 
 
+def _interrupted(error: KeyboardInterrupt, command: str, running: str | None) -> str:
+    """The line that says what Ctrl-C kept and how to go on."""
+    from behavior_id.cell_pool import CellsInterrupted
+
+    if isinstance(error, CellsInterrupted):
+        return (f"interrupted: kept {error.kept} of {error.total} cells in {error.store}/; "
+                f"run the same command again to resume")
+    if running is not None:  # demo: the experiments before this one are written in full
+        return (f"interrupted during {running}: the experiments before it are written in "
+                "full, it and the rest are not; run the same command again to redo them")
+    return (f"interrupted: {command} keeps no partial results (its tables are written at "
+            "the end, each file whole); run the same command again to start over")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code (0, 2 for a bad file or argument, 130 for Ctrl-C)."""
     args = parser().parse_args(argv)
+    running = None
     try:
         if args.command == "run":
-            out = run_file(args.file, args.out, args.seeds, not args.no_progress)
+            module, study = _load(args.file)
+            out = writable_folder(args.out if args.out is not None
+                                  else _default_out(args.file))
+            if args.out is None:
+                keep_reference(out, _seeds_changed(args.seeds, study), args.force)
+            out = _run_loaded(args.file, module, study, out, args.seeds, not args.no_progress,
+                              args.workers)
             print(f"wrote {out}/")
         elif args.command == "demo":
             for path in DEMO_EXPERIMENTS:
                 if not Path(path).is_file():
                     raise ConfigError(f"{path}: no such file (run the demo from the "
                                       "repository root)")
-                out = run_file(path, None, args.seeds, not args.no_progress)
+            loaded = [(path, *_load(path)) for path in DEMO_EXPERIMENTS]
+            for path, _, study in loaded:  # every file and folder checked before any work
+                keep_reference(writable_folder(_default_out(path)),
+                               _seeds_changed(args.seeds, study), args.force)
+            for path, module, study in loaded:
+                running = path
+                out = _run_loaded(path, module, study, None, args.seeds, not args.no_progress)
                 print(f"wrote {out}/")
+            running = None
         elif args.command == "sweep":
             from behavior_id.studies import sweep
 
             module, study = _load(args.file)
             if module is not sweep:
                 raise ConfigError(f"{args.file}: sweep takes a file with study = \"sweep\"")
-            out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+            for scenario in study.scenarios:
+                _load(scenario)
+            out = writable_folder(args.out if args.out is not None
+                                  else _default_out(args.file))
+            if args.out is None:
+                keep_reference(out, _seeds_changed(args.seeds, study), args.force)
             sweep.run(study, out, seeds=args.seeds, workers=args.workers,
                       scheduler=args.scheduler, progress=not args.no_progress)
             print(f"wrote {out}/")
@@ -170,7 +495,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             module, scenario = _load(args.file)
             if module is not traffic:
                 raise ConfigError(f"{args.file}: calibrate takes a scenario file")
-            out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+            out = writable_folder(args.out if args.out is not None
+                                  else _default_out(args.file))
             table = traffic.calibrate(scenario, not args.no_progress)
             write_csv(table, traffic.calibration_path(out))
             print(table.to_string(index=False))
@@ -181,7 +507,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if module is not traffic:
                 raise ConfigError(f"{args.file}: {args.command} takes a scenario file")
             if args.command == "plan":
-                out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+                out = writable_folder(args.out if args.out is not None
+                                      else _default_out(args.file))
+                if args.out is None:
+                    changed = [f"--{name} {value}" for name, value in (
+                        ("episodes", args.episodes if args.episodes != PLAN_EPISODES else None),
+                        ("policies", " ".join(args.policies or ())), ("setting", args.setting),
+                        ("noise", args.noise)) if value]
+                    keep_reference(out, changed, args.force, "plan_summary.csv")
                 summary = planning.run(scenario, out, args.episodes, workers=args.workers,
                                        policies=args.policies or planning.POLICIES,
                                        setting=args.setting, noise=args.noise,
@@ -191,31 +524,45 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 from behavior_id.studies import episode_video
 
-                path = episode_video.render(scenario, args.out, args.seed, args.seconds)
+                gif = output_file(args.out, ".gif")
+                path = episode_video.render(scenario, gif, args.seed, args.seconds,
+                                            progress=not args.no_progress)
                 print(f"wrote {path}")
+        elif args.command == "replay":
+            out = output_folder(args.out if args.out is not None
+                                else Path("results") / "replay" / _stem(args.path))
+            summary = replay_file(args.path, args.format, args.lanes, args.noise, args.seed,
+                                  args.calibration, out, not args.no_progress)
+            print(markdown(summary.rename(columns={"source": "setting"})), end="")
+            print(f"wrote {out}/")
         elif args.command == "benchmark":
             from behavior_id.bank_benchmark import run_benchmark
             from behavior_id.observer_benchmark import run_observer_benchmark
 
-            table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, args.out)
+            out = writable_folder(args.out)
+            table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
             print(table.to_string(index=False))
-            table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, args.out)
+            table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
             print(table.to_string(index=False))
             from behavior_id.sweep_benchmark import run_sweep_benchmark
 
-            table = run_sweep_benchmark(args.sweep_cells, args.out)
+            table = run_sweep_benchmark(args.sweep_cells, out)
             print(table.to_string(index=False))
         elif args.command == "soak":
             from behavior_id.soak_benchmark import run_soak
 
             if not args.sensor_range > 0:
                 raise ConfigError(f"--sensor-range must be > 0; got {args.sensor_range!r}")
-            table = run_soak(args.minutes, args.vehicles, args.sensor_range, args.out,
+            out = writable_folder(args.out)
+            table = run_soak(args.minutes, args.vehicles, args.sensor_range, out,
                              progress=not args.no_progress)
             print(table.to_string(index=False))
     except ConfigError as error:
         print(f"behavior-id: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as error:
+        print(f"behavior-id: {_interrupted(error, args.command, running)}", file=sys.stderr)
+        return INTERRUPTED
     return 0
 
 

@@ -177,6 +177,64 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
     return written
 
 
+def plot_replay(out_dir: str | Path, tracks: pd.DataFrame, events: pd.DataFrame,
+                detections: pd.DataFrame, variant: str, title: str) -> list[Path]:
+    """Figures of a replay (:mod:`behavior_id.studies.replay`).
+
+    ``lane_change_weights.png``: the estimated lateral position and the weights of
+    ``variant`` for the longest-tracked lane change, with its onset, crossing, end and
+    detection marked (nothing when the recording has no lane change).
+    ``latency_histograms.png`` (:func:`plot_latency_histograms`), when it has one.
+
+    Args:
+        out_dir: Output folder.
+        tracks: The replay's ``tracks.csv`` table.
+        events: Its ``events.csv`` table.
+        detections: Its detections (:data:`~.traffic.scoring.DETECTION_COLUMNS`, with
+            ``road``, ``variant``, ``noise`` and ``setting``).
+        variant: The variant to show.
+        title: Figure title.
+
+    Returns:
+        The paths written.
+    """
+    out = Path(out_dir)
+    mine = detections[detections["variant"] == variant]
+    if not len(mine):
+        return []
+    event = mine.assign(span=mine["end_s"] - mine["onset_s"]).sort_values(
+        ["tracked_s", "span"], ascending=False).iloc[0]
+    rows = tracks[(tracks["variant"] == variant) & (tracks["road"] == event["road"])
+                  & (tracks["track_id"] == event["vehicle_id"])
+                  & tracks["t"].between(event["onset_s"] - 4, event["end_s"] + 4)]
+    times = rows["t"].to_numpy()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 5.0), sharex=True,
+                                      layout="constrained")
+    top.plot(times, rows["y"], color="0.2", linewidth=1.5)
+    top.set(ylabel="estimated y [m]")
+    top.grid(alpha=0.3)
+    for name in ("straight", "left", "right"):
+        bottom.plot(times, rows[f"p_{name}"], color=COLORS[name], linewidth=1.8, label=name)
+    marks = {"onset": event["onset_s"], "crossing": event["crossing_s"],
+             "end": event["end_s"], "detected": event["detected_s"]}
+    for k, (label, time) in enumerate(m for m in marks.items() if np.isfinite(m[1])):
+        for ax in (top, bottom):
+            ax.axvline(time, color="0.3", linestyle=":" if k else "-.", linewidth=1.0)
+        top.annotate(label, (time, 1.02 + 0.08 * (k % 2)), xycoords=("data", "axes fraction"),
+                     fontsize=8, ha="center")
+    bottom.set(xlabel="time [s]", ylabel="weight", ylim=(-0.02, 1.02))
+    bottom.legend(fontsize=8, loc="center left")
+    bottom.grid(alpha=0.3)
+    fig.suptitle(f"{title}\n{variant} bank: track {event['vehicle_id']} ({event['road']}), "
+                 f"{event['maneuver']} lane change", fontsize=9)
+    written = [write_with(out / "lane_change_weights.png",
+                          lambda tmp: fig.savefig(tmp, format="png", dpi=110))]
+    plt.close(fig)
+    written.append(plot_latency_histograms(detections, variant, out / "latency_histograms.png",
+                                           title))
+    return written
+
+
 def plot_latency_histograms(events: pd.DataFrame, variant: str, path: Path, title: str
                             ) -> Path:
     """Detection latency of ``variant`` per maneuver (columns) and noise level (rows).

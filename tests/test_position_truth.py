@@ -106,7 +106,7 @@ def test_following_a_bending_lane_is_lane_keeping():
 
 
 def test_bad_settings_are_rejected():
-    with pytest.raises(ValueError, match="settle_fraction must be in \\(0, 0.5\\); got 0.7"):
+    with pytest.raises(ValueError, match=r"settle_fraction must be in \(0, 0\.5\); got 0\.7"):
         PositionTruthRule(settle_fraction=0.7)
     with pytest.raises(ValueError, match="speed_window must be a finite number > 0"):
         PositionTruthRule(speed_window=0.0)

@@ -171,7 +171,7 @@ class ManeuverObserver(gym.Wrapper):
         world = self.lane_map.to_world(bank.x[:, [0, 2]])  # ISO; highway-env's y points right
         # copies: the bank's arrays change in place at the next step
         columns = [ids.copy(), *bank.x.T.copy(), world[:, 0], -world[:, 1],
-                   *bank.weights.T.copy()]
+                   *bank.maneuver_weights.T.copy()]
         table = dict(zip(TRACK_COLUMNS, columns, strict=True))
         out: dict[str, Any] = {}
         ego = env.vehicle

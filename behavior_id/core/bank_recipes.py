@@ -78,10 +78,15 @@ RECIPES: dict[str, Recipe] = {
 MAIN = "lane_target"
 
 
-def lane_target_models(lane_width: float, stiffness: float, damping: float
-                       ) -> list[MotionModel]:
-    """The three lane-target models in weight-column order: straight, left, right."""
-    return [LaneTarget(target, lane_width, stiffness, damping) for target in TARGETS]
+def lane_target_models(lane_width: float, stiffness: float, damping: float,
+                       keep: tuple[float, float] | None = None) -> list[MotionModel]:
+    """The three lane-target models in weight-column order: straight, left, right.
+
+    ``keep`` gives the lane-keeping (straight) model its own ``(k_y, k_v)``.
+    """
+    keep_y, keep_v = keep if keep is not None else (stiffness, damping)
+    return [LaneTarget("straight", lane_width, keep_y, keep_v),
+            *(LaneTarget(target, lane_width, stiffness, damping) for target in TARGETS[1:])]
 
 
 def maneuver_models(lane_width: float, length: float, jacobian_form: str = "exact",
@@ -130,7 +135,12 @@ def build(name: str, config: ManeuverBankConfig, dt: float, lane_map: LaneMap,
     P0 = config.initial_covariance()
     width = lane_map.typical_width
     if recipe.models == "lane_target":
-        return TrackedBank(lane_target_models(width, shape.stiffness, shape.damping), dt, Q,
+        models = lane_target_models(width, shape.stiffness, shape.damping,
+                                    config.keep_gains(shape))
+        if config.Q_drift_per_s is not None:  # lane keeping, drifting: a second straight
+            models.insert(1, models[0])
+            Q = np.stack([straight, config.drift_noise(dt), lane_change, lane_change])
+        return TrackedBank(models, dt, Q,
                            r * np.eye(2), P0, config.initial_speed, weight_floor=floor,
                            anchoring=LaneReference(lane_map, config.settle_fraction,
                                                    noise_margin=config.noise_margin),

@@ -77,12 +77,19 @@ class ManeuverBankConfig:
             from its shape.
         Q_lane_target_per_s: Process noise of the lane-target models' lane changes (their
             lane keeping uses ``Q_straight_per_s``).
+        Q_drift_per_s: Set, the lane-target banks gain a fourth model: lane keeping (the
+            straight model's target and gains) with this process noise, a vehicle drifting
+            and weaving within its lane more than the calm lane-keeping model allows. Its
+            weight counts as straight driving (:attr:`MMAEBank.maneuver_weights`).
         P0: Initial covariance of a new track: ``p`` or 4 diagonal entries.
         R: Measurement noise variance [m^2]; absent: the noise level's ``white_std^2``
             (at least 1e-4).
         length: Lane-change length L [m]; absent: calibrated (``behavior-id calibrate``).
-        stiffness: Lane-target gain k_y [1/s^2]; absent: calibrated.
-        damping: Lane-target gain k_v [1/s]; absent: calibrated.
+        stiffness: Lane-target gain k_y [1/s^2] of the lane changes; absent: calibrated.
+        damping: Lane-target gain k_v [1/s] of the lane changes; absent: calibrated.
+        keep_stiffness: Gain k_y [1/s^2] of the lane-keeping (straight) lane-target model;
+            absent: the lane changes' (drivers keep a lane more loosely than they change it).
+        keep_damping: Gain k_v [1/s] of the lane-keeping model; absent: the lane changes'.
         initial_speed: Prior speed of a new track [m/s].
         weight_floor: Weight floor of the ``floor``, ``reanchored`` and ``lane_target``
             variants.
@@ -101,11 +108,14 @@ class ManeuverBankConfig:
     Q_straight_per_s: float | tuple[float, ...] = (1e-2, 1.0, 1e-4, 1e-3)
     Q_lane_change_per_s: float | tuple[float, ...] = (1e-2, 1.0, 1e-2, 1.0)
     Q_lane_target_per_s: float | tuple[float, ...] = (1e-2, 1.0, 1e-3, 1e-2)
+    Q_drift_per_s: float | tuple[float, ...] | None = None
     P0: float | tuple[float, ...] = (0.01, 25.0, 0.01, 0.25)
     R: float | None = None
     length: float | None = None
     stiffness: float | None = None
     damping: float | None = None
+    keep_stiffness: float | None = None
+    keep_damping: float | None = None
     initial_speed: float = 25.0
     weight_floor: float = 1e-3
     dormant_weight: float = 0.1
@@ -127,12 +137,18 @@ class ManeuverBankConfig:
                              f"{list(self.variants)}")
         for name in ("Q_straight_per_s", "Q_lane_change_per_s", "Q_lane_target_per_s", "P0"):
             diagonal(name, getattr(self, name), 4)
+        if self.Q_drift_per_s is not None:
+            diagonal("Q_drift_per_s", self.Q_drift_per_s, 4)
         if self.R is not None and not self.R > 0:
             raise ValueError(f"R must be > 0; got {self.R!r}")
         LaneChangeShape(*(1.0 if v is None else v
                           for v in (self.length, self.stiffness, self.damping)))  # validates
         if not 0 <= self.weight_floor < 1 / 3:
             raise ValueError(f"weight_floor must be in [0, 1/3); got {self.weight_floor!r}")
+        if self.keep_stiffness is not None and not self.keep_stiffness > 0:
+            raise ValueError(f"keep_stiffness must be > 0; got {self.keep_stiffness!r}")
+        if self.keep_damping is not None and not self.keep_damping >= 0:
+            raise ValueError(f"keep_damping must be >= 0; got {self.keep_damping!r}")
         if not self.initial_speed >= 0:
             raise ValueError(f"initial_speed must be >= 0; got {self.initial_speed!r}")
         LaneAnchoring(4.0, self.dormant_weight, noise_margin=self.noise_margin)  # validates
@@ -156,6 +172,11 @@ class ManeuverBankConfig:
                                   (self.stiffness, calibrated.stiffness),
                                   (self.damping, calibrated.damping))))
 
+    def keep_gains(self, shape: LaneChangeShape) -> tuple[float, float]:
+        """The lane-keeping model's ``(k_y, k_v)``: its own where set, else the lane changes'."""
+        return (self.keep_stiffness if self.keep_stiffness is not None else shape.stiffness,
+                self.keep_damping if self.keep_damping is not None else shape.damping)
+
     def process_noise(self, dt: float, models: str) -> tuple[np.ndarray, np.ndarray]:
         """Per-step process noise ``Q dt`` ``(4, 4)`` of the straight and the lane-change models.
 
@@ -167,6 +188,16 @@ class ManeuverBankConfig:
                        else self.Q_lane_change_per_s)
         return (diagonal("Q_straight_per_s", self.Q_straight_per_s, 4) * dt,
                 diagonal("Q_lane_change_per_s", lane_change, 4) * dt)
+
+    def drift_noise(self, dt: float) -> np.ndarray:
+        """Per-step process noise ``Q dt`` ``(4, 4)`` of the drifting lane-keeping model.
+
+        Raises:
+            ValueError: If :attr:`Q_drift_per_s` is not set.
+        """
+        if self.Q_drift_per_s is None:
+            raise ValueError("Q_drift_per_s is not set: the bank has no drift model")
+        return diagonal("Q_drift_per_s", self.Q_drift_per_s, 4) * dt
 
     def initial_covariance(self) -> np.ndarray:
         """The initial covariance ``P0`` ``(4, 4)`` of a new track."""

@@ -23,6 +23,9 @@ from behavior_id.core.kalman import predict_kernel, update_kernel
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.motion_model import N_PARAMS, MotionModel
 
+#: The maneuvers a bank's weights are reported for, in order (models are named by them).
+MANEUVERS = ("straight", "left", "right")
+
 
 @dataclass(frozen=True)
 class BankState:
@@ -326,6 +329,23 @@ class MMAEBank:
     def weights(self) -> np.ndarray:
         """Model weights ``(n, M)``, in the order of ``models``."""
         return np.exp(self.state.log_w)
+
+    @property
+    def maneuver_weights(self) -> np.ndarray:
+        """Weights per maneuver ``(n, 3)``: straight, left, right (:data:`MANEUVERS`).
+
+        Each maneuver's is the sum of its models' weights (models are named by maneuver; a
+        bank may hold two lane-keeping models, say). With one model per maneuver in that order
+        it is :attr:`weights` exactly.
+        """
+        w = self.weights
+        if self.model_names == MANEUVERS:
+            return w
+        out = np.zeros((self.n_tracks, len(MANEUVERS)))
+        for j, name in enumerate(self.model_names):
+            if name in MANEUVERS:
+                out[:, MANEUVERS.index(name)] += w[:, j]
+        return out
 
     @property
     def log_weights(self) -> np.ndarray:

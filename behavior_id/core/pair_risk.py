@@ -155,8 +155,10 @@ def assess(prediction: Prediction, others: np.ndarray, nis: np.ndarray, ego: np.
         lane_width: Lane width [m].
         lane_centres: Lateral positions of the travel lanes' centres ``(K,)`` [m].
         settings: The settings.
-        weights: Model weights of all ``n`` others ``(n, M)``; needed when the prediction
-            covers the gated ones only.
+        weights: Maneuver weights of all ``n`` others ``(n, 3)`` (straight, left, right;
+            :attr:`~behavior_id.core.mmae_bank.MMAEBank.maneuver_weights`); needed when the
+            prediction covers the gated ones only, and when the bank has more models than
+            maneuvers.
 
     Returns:
         The pair risks and the risk map.
@@ -335,10 +337,11 @@ class RiskAssessor:
             self._candidates[float(centre)] = models
         near = gated(bank.x, ego, s.gate, s.horizon)
         if s.prediction == "behaviors":
-            prediction, weights = predict_bank(bank, s.horizon, s.step, near), bank.weights
+            prediction = predict_bank(bank, s.horizon, s.step, near)
+            weights = bank.maneuver_weights
         else:  # no behaviors: constant velocity, every track straight for the rules
             prediction = predict_constant_velocity(bank, s.horizon, s.step, near)
-            weights = np.zeros_like(bank.weights)
+            weights = np.zeros((bank.n_tracks, 3))
             weights[:, 0] = 1.0
         # the ego knows its state; its candidates get the lane-keeping model's noise
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,

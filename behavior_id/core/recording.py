@@ -65,21 +65,75 @@ class Recording:
 
     def step(self) -> np.ndarray:
         """Grid index ``round((t - t_min) / dt)`` of each row ``(n,)``."""
-        return np.rint((self.t - float(np.min(self.t, initial=0.0))) / self.dt).astype(np.int64)
+        t0 = float(self.t.min()) if len(self.t) else 0.0
+        return np.rint((self.t - t0) / self.dt).astype(np.int64)
 
 
 def sampling_time(t: np.ndarray, track: np.ndarray) -> float:
     """The sampling time of a recording: the most common time step within its tracks [s].
 
+    Steps are rounded to 1 ns; steps that are not positive (a repeated or a backward time,
+    which :func:`check` reports) and non-finite ones do not count.
+
     Raises:
-        ValueError: If no track has two samples.
+        ValueError: If no track has two samples at increasing times.
     """
     same = track[1:] == track[:-1]
     steps = np.diff(t)[same]
+    steps = steps[np.isfinite(steps) & (steps > 0)]
     if not steps.size:
-        raise ValueError("no track has two samples, so the sampling time is unknown")
+        raise ValueError("no track has two samples at increasing times, so the sampling time "
+                         "is unknown")
     values, counts = np.unique(np.round(steps, 9), return_counts=True)
     return float(values[np.argmax(counts)])
+
+
+def _track_id(recording: Recording, row: int) -> str:
+    """The source's id of a row's track, as Python shows it (``7``, ``'398#2'``)."""
+    value = recording.track_ids[recording.track[row]]
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
+def _edge_gap(lanes: LaneMap, road: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far road-frame positions lie beyond the nearest lane's edge, and the widest lane.
+
+    The distance [m] (< 0 inside a lane) is to the lanes that exist at each station (to all
+    where none does); the width [m] is the widest lane's there.
+    """
+    centre, width, covers = lanes.centres_at(road[:, 0])
+    covers |= ~covers.any(axis=1, keepdims=True)
+    gap = np.where(covers, np.abs(road[:, 1:2] - centre) - 0.5 * width, np.inf).min(axis=1)
+    return gap, np.max(width, axis=1)
+
+
+def _beyond_the_lanes(lanes: LaneMap, road: np.ndarray) -> np.ndarray:
+    """Whether each road-frame position lies more than a lane beyond the nearest lane's edge.
+
+    More than the widest lane's width: a vehicle may stray onto a shoulder, not a lane beyond
+    the road.
+
+    Where every lane is parallel to the reference and without ends, that is ``d`` outside the
+    union of the closed intervals ``[c - w / 2 - W, c + w / 2 + W]`` (``W`` the widest lane),
+    found by bisection over the merged intervals instead of a distance to every lane per row.
+    """
+    if not all(lane.constant and np.isinf(lane.start) and np.isinf(lane.end)
+               for lane in lanes.lanes):
+        gap, widest = _edge_gap(lanes, road)
+        return gap > widest
+    centre = np.array([lane.centre[0] for lane in lanes.lanes])
+    width = np.array([lane.width[0] for lane in lanes.lanes])
+    low, high = centre - 0.5 * width - width.max(), centre + 0.5 * width + width.max()
+    order = np.argsort(low)
+    merged_low, merged_high = [low[order[0]]], [high[order[0]]]
+    for a, b in zip(low[order[1:]], high[order[1:]], strict=True):
+        if a <= merged_high[-1]:
+            merged_high[-1] = max(merged_high[-1], b)
+        else:
+            merged_low.append(a)
+            merged_high.append(b)
+    d = road[:, 1]
+    k = np.searchsorted(np.array(merged_low), d, side="right") - 1
+    return (k < 0) | (d > np.array(merged_high)[np.maximum(k, 0)])
 
 
 def check(recording: Recording) -> Recording:
@@ -87,8 +141,8 @@ def check(recording: Recording) -> Recording:
 
     Raises:
         ValueError: One line naming the recording and the first problem found: shapes that
-            disagree, no rows, a non-finite time or position, rows not sorted by track and
-            time (non-monotonic time within a track), a repeated (track, time), a time off
+            disagree, no rows, a non-finite time or position, rows not grouped by track, a
+            time that goes back within a track, a repeated (track, time), a time off
             the sampling grid, a bad ``dt``, or positions the lane map does not cover.
     """
     r, name = recording, recording.name
@@ -104,31 +158,36 @@ def check(recording: Recording) -> Recording:
     bad = ~np.isfinite(r.t)
     if bad.any():
         raise ValueError(f"{name}: time is not finite in row {int(np.argmax(bad))} "
-                         f"(track {r.track_ids[r.track[int(np.argmax(bad))]]!r})")
+                         f"(track {_track_id(r, int(np.argmax(bad)))})")
     bad = ~np.isfinite(r.xy).all(axis=1)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(f"{name}: position is not finite in row {i} (track "
-                         f"{r.track_ids[r.track[i]]!r}, t = {r.t[i]:g} s): {r.xy[i].tolist()}")
+                         f"{_track_id(r, i)}, t = {r.t[i]:g} s): {r.xy[i].tolist()}")
     if r.track.min() < 0 or r.track.max() >= len(r.track_ids):
         raise ValueError(f"{name}: track index out of range")
-    order = np.lexsort((r.t, r.track))
-    if not np.array_equal(order, np.arange(n)):
-        i = int(np.flatnonzero(order != np.arange(n))[0])
-        raise ValueError(f"{name}: rows are not in time order within their track (track "
-                         f"{r.track_ids[r.track[i]]!r} near row {i})")
+    # sorted by (track, t) iff the track never decreases and time never decreases within one
     same = r.track[1:] == r.track[:-1]
     gap = np.diff(r.t)
-    repeat = same & (gap <= 0)
+    unsorted = (r.track[1:] < r.track[:-1]) | (same & (gap < 0))
+    if unsorted.any():
+        i = int(np.argmax(unsorted)) + 1
+        if r.track[i] < r.track[i - 1]:
+            raise ValueError(f"{name}: rows are not grouped by track (track "
+                             f"{_track_id(r, i)} at row {i} follows track "
+                             f"{_track_id(r, i - 1)})")
+        raise ValueError(f"{name}: rows are not in time order within their track (track "
+                         f"{_track_id(r, i)} goes back in time from t = "
+                         f"{r.t[i - 1]:g} s to {r.t[i]:g} s at row {i})")
+    repeat = same & (gap == 0)
     if repeat.any():
         i = int(np.argmax(repeat)) + 1
-        kind = "repeats" if gap[i - 1] == 0 else "goes back in"
-        raise ValueError(f"{name}: track {r.track_ids[r.track[i]]!r} {kind} time at t = "
+        raise ValueError(f"{name}: track {_track_id(r, i)} repeats time at t = "
                          f"{r.t[i]:g} s (row {i})")
     off = np.abs(r.t - (np.min(r.t) + r.step() * r.dt)) > GRID_TOLERANCE * r.dt
     if off.any():
         i = int(np.argmax(off))
-        raise ValueError(f"{name}: t = {r.t[i]:.6g} s (track {r.track_ids[r.track[i]]!r}) is "
+        raise ValueError(f"{name}: t = {r.t[i]:.6g} s (track {_track_id(r, i)}) is "
                          f"not on the sampling grid of dt = {r.dt:g} s")
     road = r.lanes.to_road(r.xy)
     first = min(lane.start for lane in r.lanes.lanes) - MAP_END_MARGIN
@@ -137,18 +196,15 @@ def check(recording: Recording) -> Recording:
     if beyond.any():
         i = int(np.argmax(beyond))
         raise ValueError(f"{name}: the lane map does not cover track "
-                         f"{r.track_ids[r.track[i]]!r} at t = {r.t[i]:g} s: road frame x = "
+                         f"{_track_id(r, i)} at t = {r.t[i]:g} s: road frame x = "
                          f"{road[i, 0]:.1f} m lies beyond its lanes ({first + MAP_END_MARGIN:.1f}"
                          f" to {last - MAP_END_MARGIN:.1f} m)")
-    centre, width, covers = r.lanes.centres_at(road[:, 0])
-    covers |= ~covers.any(axis=1, keepdims=True)
-    gap_d = np.where(covers, np.abs(road[:, 1:2] - centre) - 0.5 * width, np.inf).min(axis=1)
-    # a vehicle may stray onto a shoulder, not a lane width beyond the mapped road
-    outside = gap_d > np.max(width, axis=1)
+    outside = _beyond_the_lanes(r.lanes, road)
     if outside.any():
         i = int(np.argmax(outside))
+        gap_d = _edge_gap(r.lanes, road[i:i + 1])[0][0]
         raise ValueError(f"{name}: the lane map does not cover track "
-                         f"{r.track_ids[r.track[i]]!r} at t = {r.t[i]:g} s: it is "
-                         f"{gap_d[i]:.2f} m beyond the nearest lane's edge (road frame "
+                         f"{_track_id(r, i)} at t = {r.t[i]:g} s: it is "
+                         f"{gap_d:.2f} m beyond the nearest lane's edge (road frame "
                          f"x = {road[i, 0]:.1f} m, y = {road[i, 1]:.2f} m)")
     return recording

@@ -129,6 +129,10 @@ class ReferencePath:
             :attr:`total_length` after its end) and ``d`` ``(n,)`` [m] to its left.
         """
         xy = float_array("xy", xy, [(-1, 2)])
+        if self.n_segments == 1:  # one straight segment, extended both ways: two dot products
+            r = xy - self.points[0]
+            (tx, ty), (nx, ny) = self.tangent[0], self.miter[0]
+            return r[:, 0] * tx + r[:, 1] * ty, r[:, 0] * nx + r[:, 1] * ny
         n = len(xy)
         s_out, d_out = np.full(n, np.nan), np.full(n, np.nan)
         ok = np.isfinite(xy).all(axis=1)

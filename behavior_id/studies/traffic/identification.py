@@ -59,7 +59,7 @@ def identify(bank: ManeuverBankConfig, rows: pd.DataFrame, lanes: LaneMap, dt: f
             observer(step, tracked)
         b = tracked.bank
         chunks[name].append(np.column_stack([np.full(b.n_tracks, step), tracked.ids,
-                                             b.weights, b.x]))
+                                             b.maneuver_weights, b.x]))
 
     for part in np.split(np.arange(len(steps)), cuts):
         if not part.size:

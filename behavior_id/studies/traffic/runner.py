@@ -8,28 +8,26 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from behavior_id.atomic_io import write_csv, write_text
 from behavior_id.core.traffic_metrics import LABELS
 from behavior_id.studies.traffic.calibration import shapes
-from behavior_id.studies.traffic.identification import identify
 from behavior_id.studies.traffic.scenario import Scenario
 from behavior_id.studies.traffic.scoring import evaluate, summarize
-from behavior_id.studies.traffic.simulation import events_of, record
-from behavior_id.studies.traffic_risk import RiskRecorder, summarize_risk
+from behavior_id.studies.traffic.simulation import events_of
+from behavior_id.studies.traffic_risk import summarize_risk
 from behavior_id.study_figures import plot_traffic
 from behavior_id.summary_table import markdown, risk_markdown
 
 
 def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
-        progress: bool = True) -> pd.DataFrame:
+        progress: bool = True, workers: int = 1) -> pd.DataFrame:
     """Run the scenario and write its tables and figures into ``out_dir``.
 
     Tables: ``events.csv``, ``summary.csv`` (and as Markdown, ``summary.md``), ``tracks.csv``,
-    ``confusion.csv``, ``risk_events.csv``, ``risk_summary.csv`` (and ``risk_summary.md``),
+    ``confusion.csv``; with an ego (highway-env), ``risk_events.csv``, ``risk_summary.csv``
+    (and ``risk_summary.md``),
     ``risk_map.csv`` (the ego's candidates per step, first seed and noise level) and, for a
     scenario that states expected risk classes, ``expectations.csv`` (each with whether the
     run produced it); figures: ``lane_change_weights.png`` and ``variants.png``.
@@ -39,33 +37,30 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
         out_dir: Output folder.
         seeds: Override of the number of seeds.
         progress: Show progress bars.
+        workers: Local worker processes for the episodes (the same bytes with any number;
+            :mod:`behavior_id.studies.traffic_cells`).
 
     Returns:
         The summary table.
     """
+    from behavior_id.studies.traffic_cells import identified
+
     out = Path(out_dir)
     n_seeds = scenario.seeds if seeds is None else seeds
     shape = shapes(scenario, out, progress)
     event_tables, alarm_rows, confusion_rows, track_tables = [], [], [], []
     risk_tables, map_tables = [], []
     for setting in scenario.lane_change:
-        recordings = record(scenario, setting, list(range(n_seeds)), progress)
-        cells = [(rec, k) for rec in recordings for k in range(len(scenario.noise))]
-        for (seed, rows, ego, lanes), k in tqdm(cells, desc=f"{scenario.scenario}/"
-                                                f"{setting.name} identify", unit="cell",
-                                                disable=not progress):
+        for (seed, rows, _, lanes), k, risk, estimates in identified(  # risk None: SUMO, no ego
+                scenario, setting, n_seeds, shape[setting.name], workers, progress):
             lane_width = lanes.typical_width
             events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
-            risk = RiskRecorder(ego, rows, lanes, shape[setting.name], scenario.risk,
-                                scenario.dt)
-            estimates = identify(scenario.bank, rows, lanes, scenario.dt,
-                                 scenario.noise[k].model(), np.random.default_rng([seed, k]),
-                                 shape[setting.name], observer=risk)
             label = {"scenario": scenario.scenario, "setting": setting.name,
                      "noise": scenario.noise[k].name}
-            risk_tables.append(risk.events().assign(**label, seed=seed))
-            if seed < scenario.tracks_seeds and k == 0:
-                map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
+            if risk is not None:
+                risk_tables.append(risk.events().assign(**label, seed=seed))
+                if seed < scenario.tracks_seeds and k == 0:
+                    map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
             for variant, est in estimates.items():
                 scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
                 tags = {**label, "variant": variant, "seed": seed}
@@ -90,13 +85,15 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     write_csv(summary, out / "summary.csv")
     write_text(markdown(summary), out / "summary.md")
     write_csv(conf, out / "confusion.csv")
-    risk_events = pd.concat(risk_tables, ignore_index=True)
     front = ["scenario", "setting", "noise", "seed"]
-    risk_events = risk_events[front + [c for c in risk_events.columns if c not in front]]
-    write_csv(risk_events, out / "risk_events.csv")
-    risk_summary = summarize_risk(risk_events, front[:3])
-    write_csv(risk_summary, out / "risk_summary.csv")
-    write_text(risk_markdown(risk_summary), out / "risk_summary.md")
+    risk_events = pd.DataFrame()
+    if risk_tables:  # traffic with an ego
+        risk_events = pd.concat(risk_tables, ignore_index=True)
+        risk_events = risk_events[front + [c for c in risk_events.columns if c not in front]]
+        write_csv(risk_events, out / "risk_events.csv")
+        risk_summary = summarize_risk(risk_events, front[:3])
+        write_csv(risk_summary, out / "risk_summary.csv")
+        write_text(risk_markdown(risk_summary), out / "risk_summary.md")
     maps = pd.DataFrame()
     if map_tables:
         maps = pd.concat(map_tables, ignore_index=True)

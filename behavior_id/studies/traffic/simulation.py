@@ -29,19 +29,21 @@ class Episode(NamedTuple):
         rows: What the sensor saw, one row per step and vehicle in range (``step``,
             ``vehicle``, ``x``, ``y``, ``world_x``, ``world_y``, ``direction`` and the lane
             truth, sorted by vehicle and step).
-        ego: The ego's own rows, one per step.
+        ego: The ego's own rows, one per step (``None`` in SUMO traffic, which has no ego).
         lanes: The road's lane map.
     """
 
     seed: int
     rows: pd.DataFrame
-    ego: pd.DataFrame
+    ego: pd.DataFrame | None
     lanes: LaneMap
 
 
 def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
            progress: bool) -> list[Episode]:
-    """Simulate and record one episode per seed."""
+    """Simulate and record one episode per seed, with highway-env or SUMO."""
+    if scenario.simulator == "sumo":
+        return _record_sumo(scenario, setting, seeds, progress)
     from behavior_id.adapters.traffic_recording import make_env, record_episode
 
     try:
@@ -56,6 +58,23 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
         rows = pd.DataFrame(seen).sort_values(["vehicle", "step"], kind="stable")
         out.append(Episode(seed, rows, pd.DataFrame(own), lanes))
     env.close()
+    return out
+
+
+def _record_sumo(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
+                 progress: bool) -> list[Episode]:
+    """SUMO episodes (:mod:`behavior_id.adapters.sumo_traffic`): the road is built anew."""
+    from behavior_id.adapters.sumo_traffic import record_episode
+
+    out = []
+    for seed in tqdm(seeds, desc=f"{scenario.scenario}/{setting.name} simulate", unit="episode",
+                     disable=not progress):
+        try:
+            seen, _, lanes = record_episode(scenario, setting, seed)
+        except ValueError as error:
+            raise ConfigError(f"scenario {scenario.scenario!r}: {error}") from error
+        rows = pd.DataFrame(seen).sort_values(["vehicle", "step"], kind="stable")
+        out.append(Episode(seed, rows, None, lanes))
     return out
 
 
