@@ -14,6 +14,11 @@ package's source code and its libraries' versions). A run that is killed and res
 skips its finished cells, and a code change starts afresh. Rows come back in the order of the
 cells, whichever worker finished first, so the tables built from them do not depend on where
 or in what order the cells ran.
+
+Ctrl-C (SIGINT to the parent, or to its whole process group as a terminal sends it) stops the
+run at once: the local workers ignore SIGINT and are terminated by the parent, cells not
+started are cancelled (on a Dask cluster too), every cell finished by then is kept, and
+:class:`CellsInterrupted` says how many; running the same command again resumes.
 """
 
 from __future__ import annotations
@@ -21,8 +26,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -36,6 +44,22 @@ from behavior_id.config_loading import ConfigError
 KEYED_LIBRARIES = ("highway-env", "gymnasium", "numpy", "scipy", "numba")
 #: Seconds to wait for a Dask scheduler to answer.
 CONNECT_TIMEOUT_S = 10.0
+#: Seconds to wait for a terminated local worker to exit.
+STOP_TIMEOUT_S = 10.0
+
+
+class CellsInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`run_cells`; every cell finished by then is kept in ``store``.
+
+    Attributes:
+        kept: Cells kept in ``store`` (from before this run and from it).
+        total: Cells of the run.
+        store: Folder of the kept cells.
+    """
+
+    def __init__(self, kept: int, total: int, store: Path) -> None:
+        super().__init__(f"kept {kept} of {total} cells in {store}/")
+        self.kept, self.total, self.store = kept, total, store
 
 
 @functools.lru_cache(maxsize=1)
@@ -89,6 +113,8 @@ def run_cells(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any],
     Raises:
         ValueError: If ``keys`` do not match ``cells`` one to one, or ``workers`` < 1.
         ConfigError: If the Dask scheduler cannot be reached.
+        CellsInterrupted: On Ctrl-C, once the workers have stopped and every finished cell
+            is kept.
     """
     if len(keys) != len(cells) or len(set(keys)) != len(keys):
         raise ValueError(f"keys must be unique, one per cell; got {len(set(keys))} unique keys "
@@ -115,14 +141,110 @@ def run_cells(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any],
         elif workers == 1:
             for i in todo:
                 finish(i, function(cells[i]))
-        else:  # starts no process while nothing is submitted
-            with ProcessPoolExecutor(workers) as pool:
+        elif todo:  # starts no process while nothing is submitted
+            with local_pool(workers) as pool:
                 futures = {pool.submit(function, cells[i]): i for i in todo}
-                for future in as_completed(futures):
-                    finish(futures[future], future.result())
+                try:
+                    for future in as_completed(futures):
+                        finish(futures[future], future.result())
+                except BaseException:  # then local_pool cancels the rest, stops the workers
+                    _keep_finished(futures, rows, finish)
+                    raise
+    except KeyboardInterrupt:
+        raise CellsInterrupted(sum(row is not None for row in rows), len(cells), store
+                               ) from None
     finally:
         bar.close()
     return rows
+
+
+def _keep_finished(futures: dict[Future, int], rows: list[Any],
+                   finish: Callable[[int, dict[str, Any]], None]) -> None:
+    """Keep the cells that finished but were not kept yet (after an interrupt or a failure)."""
+    for future, i in futures.items():
+        if (rows[i] is None and future.done() and not future.cancelled()
+                and future.exception() is None):
+            finish(i, future.result())
+
+
+def _ignore_sigint() -> None:
+    """A local worker's initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _started() -> None:
+    """Nothing: submitted once so that every worker process is made at once."""
+
+
+@contextmanager
+def _sigint_held_back(then_raise: bool = True) -> Iterator[None]:
+    """Hold Ctrl-C back during the block, then raise it (``then_raise``) or drop it.
+
+    While the workers are forked: a KeyboardInterrupt raised while ``fork`` runs its handlers
+    (logging's, for one) is swallowed as "Exception ignored", and the run would go on; here
+    the signal only sets a flag, and KeyboardInterrupt is raised once the workers exist.
+    While they are stopped: a second Ctrl-C must not leave them running.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, _frame: caught.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught and then_raise:
+        raise KeyboardInterrupt
+
+
+@contextmanager
+def local_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A process pool whose workers ignore SIGINT and stop at once if the block raises.
+
+    On leaving normally, the pool shuts down as usual (its work is done). On any exception,
+    KeyboardInterrupt included, cells not started are cancelled and the workers are
+    terminated, instead of running the queue to its end as ``ProcessPoolExecutor``'s own
+    ``with`` block does.
+
+    Args:
+        workers: Worker processes.
+
+    Yields:
+        The pool.
+    """
+    pool = ProcessPoolExecutor(workers, initializer=_ignore_sigint)
+    try:
+        with _sigint_held_back():
+            pool.submit(_started).result()  # forks every worker now
+        yield pool
+    except BaseException:
+        with _sigint_held_back(then_raise=False):  # the first Ctrl-C is being handled
+            _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    # ProcessPoolExecutor has no public way to stop running work before Python 3.14
+    # (terminate_workers); its process table and manager thread are private
+    stop = getattr(pool, "terminate_workers", None)
+    if stop is not None:
+        stop()
+        return
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(STOP_TIMEOUT_S)
+        if process.is_alive():
+            process.kill()
+            process.join()
+    if manager is not None:
+        manager.join(STOP_TIMEOUT_S)
 
 
 def _run_on_dask(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any],
@@ -140,7 +262,18 @@ def _run_on_dask(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any]
     try:
         futures = client.map(function, [cells[i] for i in todo], pure=False)
         index = {future.key: i for future, i in zip(futures, todo, strict=True)}
-        for future in dask_completed(futures):
-            finish(index[future.key], future.result())
+        done = set()
+        # the client is not the default one: as_completed needs its event loop
+        try:
+            for future in dask_completed(futures, loop=client.loop):
+                finish(index[future.key], future.result())
+                done.add(future.key)
+        except BaseException:
+            pending = [f for f in futures if f.key not in done and f.status != "finished"]
+            client.cancel(pending)
+            for future in futures:  # finished on the cluster but not kept yet
+                if future.key not in done and future.status == "finished":
+                    finish(index[future.key], future.result())
+            raise
     finally:
         client.close()

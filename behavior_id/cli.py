@@ -74,21 +74,76 @@ def _stem(path: Path) -> str:
     return name or "recording"
 
 
-def replay_file(path: Path, fmt: str | None, lanes: Path | None, noise: float, seed: int,
-                calibration: Path | None, out: Path, progress: bool):
-    """Read a recording (and a calibration), then replay it into ``out``; see ``replay``."""
-    from behavior_id.adapters.recordings import read
+def read_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | None) -> list:
+    """Every road of every recording, checked before any work (one line on a bad one)."""
+    from behavior_id.adapters.recordings import detect_format, read
+
+    recordings = []
+    for path in paths:
+        try:
+            kind = fmt
+            if kind is None:  # a lane-map CSV goes with the road-frame CSVs among them
+                kind = ("csv" if lanes is not None and path.suffix.lower() != ".xml"
+                        else detect_format(path))
+            recordings += read(path, kind, lanes if kind == "csv" else None)
+        except ValueError as error:  # the readers' one-line messages name the file
+            raise ConfigError(str(error)) from error
+    return recordings
+
+
+def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, noise: float,
+                seed: int, calibration: Path | None, out: Path, progress: bool):
+    """Read recordings (and a calibration), then replay them into ``out``; see ``replay``."""
     from behavior_id.studies import calibration_file
     from behavior_id.studies.replay import replay
 
     settings = (calibration_file.load(calibration) if calibration is not None
                 else calibration_file.Calibration())
-    try:
-        recordings = read(path, fmt, lanes)
-    except ValueError as error:  # the readers' one-line messages name the file
-        raise ConfigError(str(error)) from error
-    return replay(recordings, settings, out, noise_std=noise, seed=seed, source=path.name,
+    recordings = read_recordings(paths, fmt, lanes)
+    source = paths[0].name if len(paths) == 1 else f"{paths[0].name} and {len(paths) - 1} more"
+    return replay(recordings, settings, out, noise_std=noise, seed=seed, source=source,
                   progress=progress)
+
+
+def calibrate_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | None,
+                         base: Path | None, out: Path):
+    """Calibrate the lane-target models on recordings and write the calibration file."""
+    from behavior_id.studies import calibration_file
+    from behavior_id.studies.lateral_calibration import calibration_of
+
+    settings = calibration_file.load(base) if base is not None else None
+    recordings = read_recordings(paths, fmt, lanes)
+    source = ", ".join(p.name for p in paths)
+    try:
+        calibration = calibration_of(recordings, source, settings)
+    except ValueError as error:
+        raise ConfigError(f"{source}: {error}") from error
+    calibration_file.save(calibration, out, comment=(
+        "written by behavior-id calibrate " + " ".join(str(p) for p in paths)))
+    return calibration
+
+
+def _with_calibration(module: object, study: object, path: Path, calibration: Path
+                      ) -> object:
+    """A scenario whose bank takes a calibration file's lane-target values for every setting.
+
+    The shape's values the file leaves unset take the built-in ones (the sinusoids' length
+    among them), so that the run calibrates nothing.
+    """
+    import dataclasses
+
+    from behavior_id.core.maneuver_bank import SHAPE_FIELDS
+    from behavior_id.studies import calibration_file
+
+    if not module.__name__.endswith(".traffic"):
+        raise ConfigError(f"{path}: --calibration goes with a scenario file")
+    loaded = calibration_file.load(calibration)
+    values = {name: getattr(loaded.bank, name) for name in SHAPE_FIELDS
+              if getattr(loaded.bank, name) is not None}
+    shape = calibration_file.DEFAULT_SHAPE
+    values = {**{name: getattr(shape, name) for name in ("length", "stiffness", "damping")},
+              **values}
+    return dataclasses.replace(study, bank=dataclasses.replace(study.bank, **values))
 
 
 def run_file(path: str | Path, out: str | Path | None, seeds: int | None,
@@ -196,7 +251,8 @@ def _holds_results(folder: Path) -> bool:
 
 
 def keep_reference(folder: Path, changed: Sequence[str], force: bool,
-                   marker: str | None = None) -> None:
+                   marker: str | None = None,
+                   elsewhere: str = "pass --out DIR to write elsewhere") -> None:
     """Refuse to overwrite the results in ``folder`` with a run of other settings.
 
     The default output folders (``results/<file stem>``) hold the committed results, made with
@@ -208,15 +264,17 @@ def keep_reference(folder: Path, changed: Sequence[str], force: bool,
         changed: The options that differ from the reference's settings, as text.
         force: Overwrite all the same.
         marker: The file that makes the reference (default: any file in ``folder``).
+        elsewhere: How to write elsewhere, for the message.
 
     Raises:
         ConfigError: If settings changed, ``folder`` holds results and ``force`` is not set.
     """
     held = (folder / marker).is_file() if marker else _holds_results(folder)
     if changed and not force and held:
-        raise ConfigError(f"{folder}/ holds results made with the file's settings and "
-                          f"{', '.join(changed)} differs: pass --out DIR to write elsewhere, "
-                          "or --force to overwrite them")
+        raise ConfigError(f"{folder}/ holds the results of the reference settings, and "
+                          f"{', '.join(changed)} {'differ' if len(changed) > 1 else 'differs'}: "
+                          f"{elsewhere}, or pass --force to "
+                          "overwrite them")
 
 
 def _seeds_changed(seeds: int | None, study: object) -> list[str]:
@@ -329,8 +387,13 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=_positive_int, default=1,
                      help="local processes for a scenario file's episodes (the tables are "
                           "the same bytes with any number)")
+    run.add_argument("--calibration", type=Path,
+                     help="a scenario file: take the lane-target models' values from this "
+                          "calibration file (behavior-id calibrate) for every setting, "
+                          "instead of calibrating on the scenario's own traffic")
     run.add_argument("--force", action="store_true",
-                     help="let --seeds overwrite the results in the default output folder")
+                     help="let --seeds or --calibration overwrite the results in the default "
+                          "output folder")
     run.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
     demo.add_argument("--seeds", type=_positive_int,
@@ -339,10 +402,20 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true",
                       help="let --seeds overwrite the committed results in results/")
     demo.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    cal = sub.add_parser("calibrate", help="measure the lane-change shape (length L, lateral "
-                                           "gains) at a scenario's speeds")
-    cal.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
-    cal.add_argument("--out", help="output folder (default: results/<file stem>)")
+    cal = sub.add_parser("calibrate", help="fit the lane-target models (lane keeping and "
+                                           "lane changes, by maximum likelihood) to a "
+                                           "scenario's traffic or to recordings")
+    cal.add_argument("file", type=Path, nargs="+",
+                     help="a scenario file (scenarios/*.toml), or recordings as for replay")
+    cal.add_argument("--format", help="the recordings' format: commonroad, ngsim, highd or csv "
+                                      "(default: told from the file)")
+    cal.add_argument("--lanes", type=Path, help="lane map of a road-frame CSV")
+    cal.add_argument("--calibration", type=Path,
+                     help="recordings: the calibration whose other settings the new one keeps "
+                          "(default: the built-in ones)")
+    cal.add_argument("--out", help="a scenario: output folder (default: results/<file stem>), "
+                                   "its calibration.csv; recordings: the calibration file "
+                                   "(default: results/calibration/<first file's stem>.toml)")
     cal.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
     plan = sub.add_parser("plan", help="compare the risk-aware planner (MMAE and constant-"
                                        "velocity predictions) with IDLE and random actions")
@@ -385,9 +458,9 @@ def parser() -> argparse.ArgumentParser:
                                            "(CommonRoad, NGSIM, highD or road-frame CSV) and "
                                            "score them against the lane changes their "
                                            "positions show")
-    replay.add_argument("path", type=Path, help="the recording: a CommonRoad .xml, an NGSIM "
-                                                "trajectory file, a highD NN_tracks.csv or a "
-                                                "road-frame CSV")
+    replay.add_argument("path", type=Path, nargs="+",
+                        help="the recordings: CommonRoad .xml, NGSIM trajectory files, highD "
+                             "NN_tracks.csv or road-frame CSVs (one format)")
     replay.add_argument("--format", help="the recording's format: commonroad, ngsim, highd "
                                          "or csv (default: told from the file)")
     replay.add_argument("--lanes", type=Path, help="lane map of a road-frame CSV: a CSV with "
@@ -398,8 +471,8 @@ def parser() -> argparse.ArgumentParser:
     replay.add_argument("--calibration", type=Path,
                         help="a calibration file (behavior-id calibrate); default: the "
                              "built-in settings of the main bank")
-    replay.add_argument("--out", type=Path,
-                        help="output folder (default results/replay/<file stem>)")
+    replay.add_argument("--out", help="output folder (default results/replay/<first file's "
+                                      "stem>)")
     replay.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop, the "
                                              "observer's overhead, the sweep's speed-up, and "
@@ -441,8 +514,8 @@ def _interrupted(error: KeyboardInterrupt, command: str, running: str | None) ->
     if running is not None:  # demo: the experiments before this one are written in full
         return (f"interrupted during {running}: the experiments before it are written in "
                 "full, it and the rest are not; run the same command again to redo them")
-    return (f"interrupted: {command} keeps no partial results (its tables are written at "
-            "the end, each file whole); run the same command again to start over")
+    return (f"interrupted: {command} keeps no partial results (its files are written at "
+            "the end, each one whole); run the same command again to start over")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -452,10 +525,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             module, study = _load(args.file)
+            changed = _seeds_changed(args.seeds, study)
+            if args.calibration is not None:
+                study = _with_calibration(module, study, args.file, args.calibration)
+                changed.append(f"--calibration {args.calibration}")
             out = writable_folder(args.out if args.out is not None
                                   else _default_out(args.file))
             if args.out is None:
-                keep_reference(out, _seeds_changed(args.seeds, study), args.force)
+                keep_reference(out, changed, args.force)
             out = _run_loaded(args.file, module, study, out, args.seeds, not args.no_progress,
                               args.workers)
             print(f"wrote {out}/")
@@ -467,7 +544,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             loaded = [(path, *_load(path)) for path in DEMO_EXPERIMENTS]
             for path, _, study in loaded:  # every file and folder checked before any work
                 keep_reference(writable_folder(_default_out(path)),
-                               _seeds_changed(args.seeds, study), args.force)
+                               _seeds_changed(args.seeds, study), args.force,
+                               elsewhere="run the files one by one with --out DIR to write "
+                                         "elsewhere")
             for path, module, study in loaded:
                 running = path
                 out = _run_loaded(path, module, study, None, args.seeds, not args.no_progress)
@@ -492,14 +571,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             from behavior_id.atomic_io import write_csv
             from behavior_id.studies import traffic
 
-            module, scenario = _load(args.file)
-            if module is not traffic:
-                raise ConfigError(f"{args.file}: calibrate takes a scenario file")
-            out = writable_folder(args.out if args.out is not None
-                                  else _default_out(args.file))
-            table = traffic.calibrate(scenario, not args.no_progress)
-            write_csv(table, traffic.calibration_path(out))
-            print(table.to_string(index=False))
+            first = args.file[0]
+            if first.suffix == ".toml" and len(args.file) == 1:
+                module, scenario = _load(first)
+                if module is not traffic:
+                    raise ConfigError(f"{first}: calibrate takes a scenario file or "
+                                      "recordings")
+                out = writable_folder(args.out if args.out is not None
+                                      else _default_out(first))
+                table = traffic.calibrate(scenario, not args.no_progress)
+                write_csv(table, traffic.calibration_path(out))
+                print(table.to_string(index=False))
+            else:
+                path = output_file(args.out if args.out is not None else
+                                   Path("results") / "calibration" / f"{_stem(first)}.toml",
+                                   ".toml")
+                calibration = calibrate_recordings(args.file, args.format, args.lanes,
+                                                   args.calibration, path)
+                for key, value in {**calibration.fitted}.items():
+                    print(f"{key} = {value:.6g}")
+                print(f"wrote {path}")
         elif args.command in ("plan", "render"):
             from behavior_id.studies import planning, traffic
 
@@ -511,7 +602,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       else _default_out(args.file))
                 if args.out is None:
                     changed = [f"--{name} {value}" for name, value in (
-                        ("episodes", args.episodes if args.episodes != PLAN_EPISODES else None),
+                        ("episodes", f"{args.episodes} (the reference: {PLAN_EPISODES})"
+                         if args.episodes != PLAN_EPISODES else None),
                         ("policies", " ".join(args.policies or ())), ("setting", args.setting),
                         ("noise", args.noise)) if value]
                     keep_reference(out, changed, args.force, "plan_summary.csv")
@@ -529,8 +621,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                             progress=not args.no_progress)
                 print(f"wrote {path}")
         elif args.command == "replay":
-            out = output_folder(args.out if args.out is not None
-                                else Path("results") / "replay" / _stem(args.path))
+            out = writable_folder(args.out if args.out is not None
+                                  else Path("results") / "replay" / _stem(args.path[0]))
             summary = replay_file(args.path, args.format, args.lanes, args.noise, args.seed,
                                   args.calibration, out, not args.no_progress)
             print(markdown(summary.rename(columns={"source": "setting"})), end="")

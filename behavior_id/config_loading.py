@@ -31,14 +31,16 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         Its contents.
 
     Raises:
-        ConfigError: If the file is missing, unreadable or is not valid UTF-8 TOML.
+        ConfigError: If the file is missing, a folder, unreadable or is not valid UTF-8 TOML.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder, not a file")
     if not path.is_file():
         raise ConfigError(f"{path}: no such file")
     try:
         with path.open("rb") as handle:
-            return tomllib.load(handle)
+            data = tomllib.load(handle)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{path}: invalid TOML: {error}") from error
     except UnicodeDecodeError as error:
@@ -46,6 +48,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
                           f"{error.start})") from error
     except OSError as error:
         raise ConfigError(f"{path}: cannot read: {error.strerror}") from error
+    return data
 
 
 def _type_name(tp: Any) -> str:

@@ -1,5 +1,6 @@
 """Bad experiment files and arguments: one-line errors naming the problem, exit code 2."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -108,7 +109,7 @@ def test_shipped_experiment_file_loads():
 @pytest.mark.parametrize("argv", [
     ["run", "{missing}"], ["calibrate", "{missing}"], ["plan", "{missing}"],
     ["render", "{missing}", "--out", "{tmp}/x.gif"], ["sweep", "{missing}"],
-    ["run", "{tmp}"], ["plan", "{binary}"],
+    ["plan", "{binary}"],
 ])
 def test_every_command_names_a_missing_or_unreadable_file_in_one_line(tmp_path, capsys, argv):
     binary = tmp_path / "binary.toml"
@@ -147,3 +148,160 @@ def test_help_lists_the_scale_commands():
                           capture_output=True, text=True, check=True)
     for command in ("sweep", "soak", "plan", "render"):
         assert command in done.stdout
+
+
+# --- output paths, checked before any work -------------------------------------------------
+
+SCENARIO = ROOT / "scenarios" / "cut_in_avoidable.toml"
+
+
+def behavior_id(*args: object, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "behavior_id.cli", *map(str, args)],
+                          capture_output=True, text=True, check=False, cwd=cwd,
+                          env={**os.environ, "SDL_VIDEODRIVER": "dummy"}, timeout=600)
+
+
+def one_line_error(done: subprocess.CompletedProcess, expected: str) -> None:
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("behavior-id") and done.stderr.count("\n") == 1, done.stderr
+    assert expected in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["run", STAGE1, "--out", ROOT / "README.md"], "README.md: is a file, not a folder"),
+    (["run", STAGE1, "--out", "/sys/x"], "--out /sys/x: cannot write in /sys"),
+    (["run", STAGE1, "--out", ""], "--out must name a folder; got an empty path"),
+    (["plan", SCENARIO, "--out", ROOT / "README.md"], "README.md: is a file, not a folder"),
+    (["plan", SCENARIO, "--out", ""], "got an empty path"),
+    (["calibrate", SCENARIO, "--out", "{tmp}/file.txt/below"], "file.txt is a file"),
+    (["sweep", ROOT / "experiments" / "sweep_highway.toml", "--out", ROOT / "README.md"],
+     "README.md: is a file, not a folder"),
+    (["render", SCENARIO, "--out", "/sys/x.gif"], "--out /sys/x.gif: cannot write in /sys"),
+    (["render", SCENARIO, "--out", ""], "--out must name a .gif file; got an empty path"),
+    (["render", SCENARIO, "--out", "{tmp}"], "--out must name a .gif file"),
+    (["render", SCENARIO, "--out", "{tmp}/dir.gif"], "dir.gif: is a folder, not a file"),
+    (["benchmark", "--out", ROOT / "README.md"], "README.md: is a file, not a folder"),
+    (["soak", "--out", "/sys/x"], "--out /sys/x: cannot write in /sys"),
+])
+def test_a_bad_output_path_is_one_line_exit_2_before_any_work(tmp_path, args, expected):
+    """Before the fix each of these ran the whole computation, then raised a traceback
+    (``--out ""`` wrote into the current folder)."""
+    if any("/sys" in str(a) for a in args) and not Path("/sys").is_dir():
+        pytest.skip("no /sys")
+    (tmp_path / "file.txt").write_text("x")
+    (tmp_path / "dir.gif").mkdir()
+    args = [str(a).replace("{tmp}", str(tmp_path)) for a in args]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    done = behavior_id(*args, cwd=tmp_path)
+    one_line_error(done, expected)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing made, not results/
+
+
+def test_render_with_a_negative_seed_is_one_line_exit_2(tmp_path):
+    done = behavior_id("render", SCENARIO, "--out", tmp_path / "x.gif", "--seed", "-1")
+    one_line_error(done, "argument --seed: expected a seed, an integer >= 0, got '-1'")
+    assert not (tmp_path / "x.gif").exists()
+
+
+# --- files named in messages --------------------------------------------------------------
+
+def test_a_typo_in_env_config_names_the_file(tmp_path):
+    text = SCENARIO.read_text().replace("[env_config]\n", "[env_config]\nlanes_cont = 3\n")
+    path = tmp_path / "typo.toml"
+    path.write_text(text)
+    done = behavior_id("run", path, "--out", tmp_path / "o", "--no-progress")
+    one_line_error(done, f"{path}: env_config: unknown highway-env key 'lanes_cont'")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_folder_given_as_a_file_and_an_empty_file_say_so(tmp_path, capsys):
+    assert main(["run", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path}: is a folder, not a file" in err and err.count("\n") == 1
+    empty = tmp_path / "empty.toml"
+    empty.write_text("# nothing yet\n")
+    assert main(["plan", str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert f"{empty}: the file is empty" in err and "None" not in err
+
+
+# --- the reference results are not overwritten by other settings ---------------------------
+
+def test_other_seeds_do_not_overwrite_the_reference_results_unless_forced(tmp_path,
+                                                                         monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, MINIMAL)  # study.toml, seeds = 2
+    reference = tmp_path / "results" / "study"
+    reference.mkdir(parents=True)
+    (reference / "summary.csv").write_text("the committed reference\n")
+    assert main(["run", "study.toml", "--seeds", "3", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert ("results/study/ holds the results of the reference settings, and --seeds 3 (the "
+            "file: seeds = 2) differs") in err and err.count("\n") == 1
+    assert (reference / "summary.csv").read_text() == "the committed reference\n"
+    assert main(["run", "study.toml", "--seeds", "2", "--no-progress"]) == 0  # its own
+    (reference / "summary.csv").write_text("the committed reference\n")
+    assert main(["run", "study.toml", "--seeds", "3", "--out", "elsewhere",
+                 "--no-progress"]) == 0
+    assert (reference / "summary.csv").read_text() == "the committed reference\n"
+    assert main(["run", "study.toml", "--seeds", "3", "--force", "--no-progress"]) == 0
+    assert (reference / "summary.csv").read_text() != "the committed reference\n"
+
+
+def test_demo_with_other_seeds_refuses_before_any_work(tmp_path):
+    """``demo --seeds 2`` overwrote 69 committed files; now one line, and nothing written."""
+    for folder in ("experiments", "scenarios"):
+        (tmp_path / folder).symlink_to(ROOT / folder)
+    reference = tmp_path / "results" / "paper_stage1"
+    reference.mkdir(parents=True)
+    (reference / "summary.csv").write_text("reference\n")
+    done = behavior_id("demo", "--seeds", "2", cwd=tmp_path)
+    one_line_error(done, "results/paper_stage1/ holds the results of the reference settings, "
+                         "and --seeds 2")
+    assert "--force" in done.stderr
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["paper_stage1"]
+    assert (reference / "summary.csv").read_text() == "reference\n"
+
+
+# --- --version and help ---------------------------------------------------------------------
+
+def test_version():
+    from importlib import metadata
+
+    done = behavior_id("--version")
+    assert done.returncode == 0
+    assert done.stdout.strip() == f"behavior-id {metadata.version('behavior-id')}"
+
+
+def test_every_option_has_a_help_text_and_every_default_is_shown():
+    import argparse
+
+    from behavior_id.cli import parser
+
+    top = parser()
+    commands = next(a for a in top._actions if isinstance(a, argparse._SubParsersAction))
+    assert {"run", "demo", "plan", "sweep", "render", "benchmark", "soak"} <= set(
+        commands.choices)
+    for name, sub in commands.choices.items():
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            where = f"behavior-id {name} {'/'.join(action.option_strings) or action.dest}"
+            assert action.help, f"{where} has no help text"
+            shown = formatter._expand_help(action)
+            if action.option_strings and action.default not in (None, False):
+                assert "default" in shown, f"{where} does not show its default"
+    help_text = behavior_id("plan", "--help").stdout
+    assert "(default: 100)" in " ".join(help_text.split())  # 100 episodes x 4 policies
+
+
+def test_render_shows_a_progress_bar_unless_told_not_to(tmp_path):
+    done = behavior_id("render", SCENARIO, "--out", tmp_path / "a.gif", "--seconds", "0.5")
+    assert done.returncode == 0, done.stderr
+    assert "cut_in_avoidable render: 100%" in done.stderr and "5/5" in done.stderr
+    assert done.stdout.strip() == f"wrote {tmp_path / 'a.gif'}"
+    quiet = behavior_id("render", SCENARIO, "--out", tmp_path / "b.gif", "--seconds", "0.5",
+                        "--no-progress")
+    assert quiet.returncode == 0 and "render" not in quiet.stderr
+    assert (tmp_path / "a.gif").read_bytes() == (tmp_path / "b.gif").read_bytes()

@@ -116,3 +116,86 @@ def test_readme_planner_quick_start_runs_and_is_at_most_15_lines():
     code = section[section.index("```python") + len("```python"):section.index("```\n", 10)]
     assert len(code.strip().splitlines()) <= 15
     exec(compile(code.replace("range(100)", "range(5)"), "README", "exec"), {})
+
+
+def test_equal_speeds_at_reset_read_no_collision_course():
+    """At reset highway-env's vehicles all drive 25 m/s; the estimates' rounding gave
+    ttc_s and time_to_react_s of 1e16 for some of them (seed 0: three of nine)."""
+    env = gym.make("behavior_id/highway-v0", config={"vehicles_count": 20})
+    _, info = env.reset(seed=0)
+    tracks = pd.DataFrame(info["tracks"])
+    ego_vx = env.unwrapped.observer.ego_state[1]
+    env.close()
+    level = np.abs(tracks["vx"] - ego_vx) < 1e-6
+    assert level.sum() >= 3
+    assert np.isinf(tracks.loc[level, "ttc_s"]).all()
+    assert np.isinf(tracks.loc[level, "time_to_react_s"]).all()
+    finite = tracks[["ttc_s", "time_to_react_s"]].to_numpy()
+    assert (finite[np.isfinite(finite)] < 1e6).all()
+
+
+def test_risk_keywords_are_loaded_strictly_at_construction():
+    from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.core.risk_map import EgoLimits
+
+    with pytest.raises(ValueError, match=r"risk\.limits: unknown key 'max_brakin'"):
+        gym.make("behavior_id/highway-v0", risk={"limits": {"max_brakin": 5.0}})
+    with pytest.raises(ValueError, match=r"risk\.limits\.max_braking = 'hard': expected float"):
+        BehaviorEnv(risk={"limits": {"max_braking": "hard"}})
+    with pytest.raises(ValueError, match="bank: unknown key 'wieght_floor'"):
+        BehaviorEnv(bank={"wieght_floor": 0.1})
+    env = gym.make("behavior_id/highway-v0", config=FAST, risk={"limits": {"max_braking": 5.0}})
+    env.reset(seed=0)  # before the fix: AttributeError, a dict has no max_braking
+    env.step(1)
+    assert env.unwrapped.risk_settings.limits == EgoLimits(max_braking=5.0)
+    env.close()
+
+
+@pytest.mark.parametrize("action", [7, -1, 1.5, "IDLE", None])
+def test_an_action_outside_the_action_space_names_it(action):
+    env = gym.make("behavior_id/highway-v0", config=FAST)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be in the action space Discrete\(5\) "
+                                         r"\(0 \.\. 4: LANE_LEFT, IDLE, LANE_RIGHT, FASTER, "
+                                         r"SLOWER\); got"):
+        env.step(action)
+    env.step(np.int64(1))  # numpy integers are actions
+    env.close()
+
+
+def test_the_registered_ids_step_at_10_hz_unless_told():
+    env = gym.make("behavior_id/highway-v0")
+    env.reset(seed=0)
+    highway = env.unwrapped.highway
+    assert highway.config["policy_frequency"] == highway.config["simulation_frequency"] == 10
+    assert env.unwrapped.observer.dt == 0.1
+    env.step(1)
+    assert highway.time == pytest.approx(0.1)
+    env.close()
+    own = gym.make("behavior_id/highway-v0", frequency=None)
+    assert own.unwrapped.highway.config["policy_frequency"] == 1  # highway-env's default
+    asked = gym.make("behavior_id/merge-v0", config={"policy_frequency": 5})
+    assert asked.unwrapped.highway.config["policy_frequency"] == 5
+    with pytest.raises(ValueError, match="frequency must be None or a finite number > 0"):
+        gym.make("behavior_id/two-way-v0", frequency=0)
+
+
+def test_rendering_prints_no_video_driver_noise():
+    """Without SDL_VIDEODRIVER, SDL probed Wayland, which printed "XDG_RUNTIME_DIR is invalid
+    or not set" for every rendered environment; frames are offscreen and need no display."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER",
+                                                           "XDG_RUNTIME_DIR")}
+    code = ("import gymnasium as gym, behavior_id, os\n"
+            "env = gym.make('behavior_id/highway-v0', render_mode='rgb_array',\n"
+            "               config={'vehicles_count': 5})\n"
+            "env.reset(seed=0)\n"
+            "frame = env.render()\n"
+            "assert frame.std() > 10 and 'SDL_VIDEODRIVER' not in os.environ\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "XDG_RUNTIME_DIR" not in done.stderr

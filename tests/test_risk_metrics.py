@@ -109,3 +109,22 @@ def test_time_to_react_at_the_ttc_equals_the_constant_velocity_formula():
     late = time_to_react_at(1.0, state(0, 25), state(12, 10, y=3.0), CAR, CAR, 5.0, 4.0, True)
     assert late == pytest.approx(max(1.0 - 15 / 10, 1.0 - 1.0))
     assert time_to_react_at(np.inf, ego, other, CAR, CAR, 5.0, 4.0, True) == np.inf
+
+
+def test_a_rounding_error_of_closing_speed_is_no_collision_course():
+    """Vehicles at equal speed read a closing speed of one float unit (25 - nextafter(25, 0)
+    = 3.6e-15 m/s): before, a TTC and a time to react of 1.4e16 s; now inf, as for exactly
+    equal speeds. Closing at 2e-6 m/s, above the tolerance of 1e-6, still closes."""
+    from behavior_id.core.risk_metrics import CLOSING_TOLERANCE
+
+    ego = state(0, 25.0)
+    rounded = state(55, np.nextafter(25.0, 0.0))
+    args = (CAR, CAR, 6.0, 4.0, True)
+    assert 0 < ego[1] - rounded[1] < CLOSING_TOLERANCE == 1e-6
+    assert time_to_collision(ego, rounded, CAR, CAR) == np.inf
+    assert time_to_react(ego, rounded, *args) == np.inf
+    assert distance_to_collision(ego, rounded, CAR, CAR) == np.inf
+    behind = state(-55, np.nextafter(25.0, 30.0))  # a follower a float unit faster
+    assert time_to_collision(ego, behind, CAR, CAR) == np.inf
+    slow = state(55, 25.0 - 2e-6)
+    assert time_to_collision(ego, slow, CAR, CAR) == pytest.approx(50 / 2e-6)

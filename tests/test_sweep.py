@@ -1,4 +1,9 @@
-"""``behavior-id sweep``: the grid, local and Dask runs giving the same bytes, resuming, errors."""
+"""``behavior-id sweep``: the grid, local and Dask runs giving the same bytes, resuming, errors.
+
+The command runs as the user runs it: a separate process (``behavior-id sweep`` has no Dask
+client of the test's), signals sent to real processes, a real ``dask scheduler`` and real
+``dask worker`` processes on loopback.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from behavior_id import cell_pool
 from behavior_id.cell_pool import run_cells
 from behavior_id.cli import main
 from behavior_id.config_loading import ConfigError, load_toml
@@ -21,6 +27,13 @@ from behavior_id.studies import planning, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLES = ("cells.csv", "summary.csv")
+ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+#: The cell keys hash the package's sources, which others may edit while a test runs: a test
+#: that stops a sweep and resumes it freezes the hash in both processes.
+FROZEN = "code version frozen for the test"
+FROZEN_CLI = ("import sys; import behavior_id.cell_pool as pool; "
+              f"pool.code_version = lambda: {FROZEN!r}; "
+              "from behavior_id.cli import main; sys.exit(main(sys.argv[1:]))")
 
 GRID = f"""
 study = "sweep"
@@ -39,10 +52,64 @@ def _offscreen(monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
 
 
+SIX = GRID.replace("seeds = 2", "seeds = 6")  # 24 cells
+
+
 def grid_file(tmp_path: Path, text: str = GRID) -> Path:
     path = tmp_path / "grid.toml"
     path.write_text(text)
     return path
+
+
+def behavior_id(*args: object, frozen: bool = False) -> list[str]:
+    """The command line of ``behavior-id ARGS`` (``frozen``: with :data:`FROZEN` keys)."""
+    head = ["-c", FROZEN_CLI] if frozen else ["-m", "behavior_id.cli"]
+    return [sys.executable, *head, *map(str, args)]
+
+
+def kept_cells(store: Path) -> list[Path]:
+    return sorted(store.glob("*.json"))
+
+
+def wait_for_cells(store: Path, n: int, proc: subprocess.Popen) -> None:
+    """Until ``store`` holds ``n`` cells (the command must still be running)."""
+    deadline = time.monotonic() + 300
+    while len(kept_cells(store)) < n:
+        assert proc.poll() is None, "the command ended before the test could stop it"
+        assert time.monotonic() < deadline, "no cell kept in 300 s"
+        time.sleep(0.05)
+
+
+def alive_in_group(group: int) -> list[int]:
+    """Processes of a process group that still run (zombies excluded)."""
+    alive = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            alive.append(int(entry.name))
+    return alive
+
+
+@pytest.fixture(scope="module")
+def six_fresh(tmp_path_factory) -> Path:
+    """The tables of an uninterrupted run of the 24-cell grid."""
+    folder = tmp_path_factory.mktemp("six")
+    path = grid_file(folder, SIX)
+    assert main(["sweep", str(path), "--out", str(folder / "fresh"), "--no-progress"]) == 0
+    return folder / "fresh"
+
+
+def count_runs(monkeypatch) -> list:
+    """Count the cells that run in this process from now on."""
+    calls = []
+    original = sweep.run_cell
+    monkeypatch.setattr(sweep, "run_cell", lambda cell: calls.append(cell) or original(cell))
+    return calls
 
 
 def study_of(path: Path) -> sweep.SweepStudy:
@@ -87,39 +154,127 @@ def test_one_and_two_local_workers_write_the_same_bytes_with_a_progress_bar(tmp_
     assert (tmp_path / "one" / "sweep.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_a_sweep_killed_mid_run_resumes_with_its_finished_cells(tmp_path):
+def test_a_sweep_killed_mid_run_resumes_with_its_finished_cells(tmp_path, six_fresh,
+                                                                monkeypatch):
     """SIGKILL a sweep after some cells, restart it: only the rest run, same bytes."""
-    path = grid_file(tmp_path, GRID.replace("seeds = 2", "seeds = 6"))
-    fresh = tmp_path / "fresh"
-    assert main(["sweep", str(path), "--out", str(fresh), "--no-progress"]) == 0
+    path = grid_file(tmp_path, SIX)
     out = tmp_path / "killed"
-    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
-    proc = subprocess.Popen([sys.executable, "-m", "behavior_id.cli", "sweep", str(path),
-                             "--out", str(out), "--no-progress"], env=env,
+    proc = subprocess.Popen(behavior_id("sweep", path, "--out", out, "--no-progress",
+                                        frozen=True), env=ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     store = out / ".sweep_cells"
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and len(list(store.glob("*.json"))) < 3:
-        time.sleep(0.05)
+    wait_for_cells(store, 3, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    kept = sorted(store.glob("*.json"))
+    kept = kept_cells(store)
     assert 3 <= len(kept) < 24, "the sweep should be killed mid-run"
     assert not list(out.glob("*.csv")), "no table before the sweep ends"
     assert not list(store.glob(".*.tmp")), "a killed write leaves no partial file"
     stamps = {p: p.stat().st_mtime_ns for p in kept}
-    calls = []
-    study = study_of(path)
-    original = sweep.run_cell
-    try:
-        sweep.run_cell = lambda cell: calls.append(cell) or original(cell)
-        sweep.run(study, out, progress=False)
-    finally:
-        sweep.run_cell = original
+    monkeypatch.setattr(cell_pool, "code_version", lambda: FROZEN)
+    calls = count_runs(monkeypatch)
+    sweep.run(study_of(path), out, progress=False)
     assert len(calls) == 24 - len(kept)
     assert {p: p.stat().st_mtime_ns for p in kept} == stamps  # finished cells untouched
     for name in TABLES:
-        assert (out / name).read_bytes() == (fresh / name).read_bytes()
+        assert (out / name).read_bytes() == (six_fresh / name).read_bytes()
+
+
+@pytest.mark.parametrize("to", ["the process group", "the parent"])
+def test_ctrl_c_stops_the_workers_keeps_every_finished_cell_and_says_how_to_resume(
+        tmp_path, six_fresh, monkeypatch, to):
+    """SIGINT to a sweep on 2 local workers, as a terminal's Ctrl-C sends it (to the group)
+    or as ``kill -INT`` does (to the parent): exit 130 with one line, no worker left running,
+    every finished cell kept, and the same command resumes to the same bytes."""
+    path = grid_file(tmp_path, SIX)
+    out = tmp_path / "stopped"
+    proc = subprocess.Popen(behavior_id("sweep", path, "--out", out, "--workers", "2",
+                                        "--no-progress", frozen=True),
+                            env=ENV, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    store = out / ".sweep_cells"
+    try:
+        wait_for_cells(store, 2, proc)
+        if to == "the parent":
+            proc.send_signal(signal.SIGINT)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        left = alive_in_group(proc.pid)
+    finally:
+        if proc.poll() is None or alive_in_group(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert not left, "the workers must stop with the parent"
+    kept = kept_cells(store)
+    assert 2 <= len(kept) < 24
+    assert err.splitlines() == [f"behavior-id: interrupted: kept {len(kept)} of 24 cells in "
+                                f"{store}/; run the same command again to resume"]
+    assert not list(out.glob("*.csv")), "no table before the sweep ends"
+    monkeypatch.setattr(cell_pool, "code_version", lambda: FROZEN)
+    calls = count_runs(monkeypatch)
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1",
+                 "--no-progress"]) == 0
+    assert len(calls) == 24 - len(kept)  # every finished cell was kept
+    for name in TABLES:
+        assert (out / name).read_bytes() == (six_fresh / name).read_bytes()
+
+
+BLOCKING = """
+import sys, time
+from behavior_id.cell_pool import run_cells
+
+def cell(i):
+    if i >= 2:
+        time.sleep(3600)  # only a stop ends these
+    return {"i": i}
+
+try:
+    run_cells(cell, list(range(6)), [f"c{i}" for i in range(6)], sys.argv[1], workers=2,
+              progress=False)
+except KeyboardInterrupt as stop:  # a CellsInterrupted
+    print(getattr(stop, "kept", "?"), getattr(stop, "total", "?"))
+    sys.exit(130)
+"""
+
+
+def test_ctrl_c_terminates_running_cells_instead_of_running_the_queue_out(tmp_path):
+    """Two quick cells, then four that would each run for an hour: SIGINT to the group must
+    end the run (before the fix, the workers ran every queued cell to its end)."""
+    store = tmp_path / "cells"
+    proc = subprocess.Popen([sys.executable, "-c", BLOCKING, str(store)], env=ENV,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_cells(store, 2, proc)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        left = alive_in_group(proc.pid)
+    finally:
+        if proc.poll() is None or alive_in_group(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert out.split() == ["2", "6"] and not left
+    assert [p.name for p in kept_cells(store)] == ["c0.json", "c1.json"]
+
+
+def test_ctrl_c_in_a_single_process_is_one_line_with_code_130(tmp_path):
+    path = grid_file(tmp_path, SIX)
+    out = tmp_path / "one"
+    proc = subprocess.Popen(behavior_id("sweep", path, "--out", out, "--workers", "1",
+                                        "--no-progress", frozen=True), env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_cells(out / ".sweep_cells", 2, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    kept = kept_cells(out / ".sweep_cells")
+    assert proc.returncode == 130
+    assert "Traceback" not in err
+    assert err.splitlines() == [f"behavior-id: interrupted: kept {len(kept)} of 24 cells in "
+                                f"{out / '.sweep_cells'}/; run the same command again to "
+                                "resume"]
 
 
 def test_run_cells_keeps_rows_before_a_failure_and_rejects_bad_keys(tmp_path):
@@ -146,22 +301,24 @@ def _free_port() -> int:
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A real ``dask scheduler`` and two ``dask worker`` processes on loopback."""
+    """A real ``dask scheduler`` and two ``dask worker`` processes on loopback.
+
+    The workers run without a nanny, so that a test can SIGKILL a worker process itself.
+    """
     distributed = pytest.importorskip("distributed")
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
     log = (tmp_path / "dask.log").open("w")
     procs = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"], env=env, stdout=log,
+                               "--port", str(port), "--no-dashboard"], env=ENV, stdout=log,
                               stderr=log)]
     try:
         for _ in range(2):
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
-                 "--nworkers", "1", "--no-dashboard", "--memory-limit", "0",
+                 "--no-nanny", "--no-dashboard", "--memory-limit", "0",
                  "--local-directory", str(tmp_path / "dask-worker")],
-                env=env, stdout=log, stderr=log, cwd=tmp_path))
+                env=ENV, stdout=log, stderr=log, cwd=tmp_path))
         client = distributed.Client(address, timeout=60)
         client.wait_for_workers(2, timeout=120)
         yield address, client
@@ -179,15 +336,41 @@ def dask_cluster(tmp_path):
 
 def test_a_sweep_on_a_dask_cluster_writes_the_same_bytes_as_the_local_pool(tmp_path,
                                                                           dask_cluster):
+    """``behavior-id sweep --scheduler`` in its own process, which has no default client
+    (before the fix: ``ValueError: No clients found``)."""
     address, client = dask_cluster
     path = grid_file(tmp_path)
     assert main(["sweep", str(path), "--out", str(tmp_path / "local"), "--no-progress"]) == 0
-    assert main(["sweep", str(path), "--out", str(tmp_path / "dask"), "--scheduler", address,
-                 "--no-progress"]) == 0
+    done = subprocess.run(behavior_id("sweep", path, "--out", tmp_path / "dask", "--scheduler",
+                                      address, "--no-progress"), env=ENV, capture_output=True,
+                          text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == f"wrote {tmp_path / 'dask'}/"
     for name in TABLES:
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes()
-    assert len(list((tmp_path / "dask" / ".sweep_cells").glob("*.json"))) == 8
+    assert len(kept_cells(tmp_path / "dask" / ".sweep_cells")) == 8
     assert len(client.scheduler_info()["workers"]) == 2
+
+
+def test_a_dask_worker_killed_mid_sweep_has_its_cells_rescheduled(tmp_path, dask_cluster,
+                                                                 six_fresh):
+    address, client = dask_cluster
+    pids = client.run(os.getpid)  # worker address -> its process
+    path = grid_file(tmp_path, SIX)
+    out = tmp_path / "dask"
+    proc = subprocess.Popen(behavior_id("sweep", path, "--out", out, "--scheduler", address,
+                                        "--no-progress"), env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    wait_for_cells(out / ".sweep_cells", 3, proc)
+    busy = [worker for worker, tasks in client.processing().items() if tasks]
+    assert busy, "some worker must hold cells when it is killed"
+    os.kill(pids[busy[0]], signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert busy[0] not in client.scheduler_info()["workers"]
+    assert len(kept_cells(out / ".sweep_cells")) == 24
+    for name in TABLES:
+        assert (out / name).read_bytes() == (six_fresh / name).read_bytes()
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):

@@ -21,7 +21,14 @@ observation, in a declared ``spaces.Dict``:
 
 ``info["tracks"]`` and ``info["risk_map"]`` are the observer's tables. The ids
 ``behavior_id/highway-v0``, ``behavior_id/merge-v0`` and ``behavior_id/two-way-v0`` are
-registered with ``gymnasium.register`` on ``import behavior_id``.
+registered with ``gymnasium.register`` on ``import behavior_id``; they step at 10 Hz
+(``frequency=10``: highway-env's simulation and policy frequency, one measurement every 0.1 s),
+not highway-env's default of a policy step every second. Every parameter of the bank (the
+lane-change shapes, the weight floor, the detection threshold, the measurement noise) was
+tuned on 10 Hz samples; its process noise is given per second (``Q_*_per_s``) and scales with
+the sample time, the rest does not. ``frequency=None`` keeps highway-env's own frequencies, and
+a ``policy_frequency`` or ``simulation_frequency`` in ``config`` or ``settings`` replaces
+``frequency`` altogether.
 
 ``render()`` (``render_mode="rgb_array"``) returns highway-env's offscreen frame with every
 tracked vehicle coloured by its most likely maneuver and ringed by its risk label.
@@ -29,7 +36,10 @@ tracked vehicle coloured by its most likely maneuver and ringed by its risk labe
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -40,6 +50,7 @@ from behavior_id.adapters.frame_overlay import MANEUVER_COLORS, RING_COLORS, ann
 from behavior_id.adapters.highway_observer import ManeuverObserver
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 from behavior_id.adapters.traffic_recording import make_env
+from behavior_id.config_loading import build
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
@@ -49,6 +60,8 @@ from behavior_id.core.risk_taxonomy import EXPECTATIONS, HORIZONS
 
 #: Bound of the observed speeds [m/s] (the observation clips to it).
 MAX_SPEED = 100.0
+#: highway-env's keys that ``frequency`` sets.
+FREQUENCY_KEYS = ("simulation_frequency", "policy_frequency")
 
 
 
@@ -70,9 +83,15 @@ class BehaviorEnv(gym.Env):
             ego crashes or passes the end of the merge, ``two-way-v0`` when it crashes).
         k_nearest: Tracked vehicles in the observation.
         sensor_range: Sensor range around the ego [m].
-        risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them.
+        risk: Risk settings (horizon, step, thresholds, ``prediction``), or a dict of them
+            (loaded as strictly as a scenario file's ``[risk]``: unknown keys, wrong types
+            and bad values are errors here, nested ``limits`` included).
         shape: Lane-change shape of the traffic (see ``behavior-id calibrate``).
-        bank: Bank settings.
+        bank: Bank settings, or a dict of them (loaded as strictly as ``risk``).
+        frequency: highway-env's simulation and policy frequency [Hz]; the registered ids
+            pass 10, the rate the bank was tuned at (module docstring). ``None`` keeps
+            highway-env's (15 Hz simulation, 1 Hz policy), and so does a
+            ``simulation_frequency`` or ``policy_frequency`` in ``config`` or ``settings``.
 
     Raises:
         ValueError: On a bad argument; the message names it and shows its value.
@@ -87,7 +106,8 @@ class BehaviorEnv(gym.Env):
                  k_nearest: int = 5, sensor_range: float = 200.0,
                  risk: RiskSettings | dict[str, Any] | None = None,
                  shape: LaneChangeShape | None = None,
-                 bank: ManeuverBankConfig | None = None) -> None:
+                 bank: ManeuverBankConfig | dict[str, Any] | None = None,
+                 frequency: float | None = None) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
         if config is not None and not isinstance(config, dict):
@@ -95,11 +115,21 @@ class BehaviorEnv(gym.Env):
         if not isinstance(k_nearest, int) or isinstance(k_nearest, bool) or k_nearest < 1:
             raise ValueError(f"k_nearest must be an integer >= 1; got {k_nearest!r}")
         if isinstance(risk, dict):
-            risk = RiskSettings(**risk)
+            risk = build(RiskSettings, risk, "risk")  # a ConfigError (ValueError) names it
         elif risk is None:
             risk = RiskSettings()
         elif not isinstance(risk, RiskSettings):
             raise ValueError(f"risk must be a RiskSettings or a dict of its fields; got {risk!r}")
+        if isinstance(bank, dict):
+            bank = build(ManeuverBankConfig, bank, "bank")
+        elif bank is not None and not isinstance(bank, ManeuverBankConfig):
+            raise ValueError(f"bank must be a ManeuverBankConfig or a dict of its fields; got "
+                             f"{bank!r}")
+        if frequency is not None and not (
+                isinstance(frequency, int | float) and not isinstance(frequency, bool)
+                and math.isfinite(frequency) and frequency > 0):
+            raise ValueError(f"frequency must be None or a finite number > 0 [Hz]; got "
+                             f"{frequency!r}")
         self.render_mode = render_mode
         self.k_nearest = k_nearest
         if duration is not None and not (isinstance(duration, int | float) and duration > 0):
@@ -110,6 +140,8 @@ class BehaviorEnv(gym.Env):
         if noise is None:
             noise = NoiseModel(white_std=noise_std)
         settings = {**(settings or {}), **({"offscreen_rendering": True} if render_mode else {})}
+        if frequency is not None and not set(FREQUENCY_KEYS) & (set(config or {}) | set(settings)):
+            settings.update(dict.fromkeys(FREQUENCY_KEYS, frequency))
         inner = make_env(env_id, dict(config or {}), settings, render_mode=render_mode)
         action_type = inner.unwrapped.action_type
         offered = tuple(getattr(action_type, "actions", {}).values())
@@ -162,13 +194,26 @@ class BehaviorEnv(gym.Env):
         self._scripted = place_actors(self.highway, self.actors)
 
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
-        """Step highway-env with a meta-action, then observe, identify and assess."""
+        """Step highway-env with a meta-action, then observe, identify and assess.
+
+        Raises:
+            ValueError: If ``action`` is not in the action space.
+        """
+        if not self._valid_action(action):
+            raise ValueError(f"action must be in the action space {self.action_space} (0 .. "
+                             f"{self.action_space.n - 1}: {', '.join(ACTIONS)}); got {action!r}")
         if self.actors:
             trigger_actors(self.highway, self.actors, self._scripted, float(self.highway.time))
         obs, reward, terminated, truncated, info = self.observer.step(action)
         if self.duration is not None and self.highway.time >= self.duration - 1e-9:
             truncated = True
         return self._observation(obs), float(reward), terminated, truncated, info
+
+    def _valid_action(self, action: Any) -> bool:
+        try:
+            return bool(self.action_space.contains(action))
+        except (TypeError, ValueError):
+            return False
 
     def _observation(self, original: Any) -> dict[str, Any]:
         observer, k = self.observer, self.k_nearest
@@ -184,7 +229,7 @@ class BehaviorEnv(gym.Env):
         if nearest.size:
             m = nearest.size
             present[:m] = 1
-            behavior[:m] = bank.weights[nearest]
+            behavior[:m] = bank.maneuver_weights[nearest]
             state[:m] = np.clip(bank.x[nearest] - np.array([ego[0], 0.0, ego[2], 0.0]),
                                 -self._state_bound, self._state_bound)
             predict = predict_bank if s.prediction == "behaviors" else predict_constant_velocity
@@ -211,7 +256,7 @@ class BehaviorEnv(gym.Env):
         highway = self.highway
         tracks = self.observer.tracks
         by_id = {self.observer.vehicle_id(v): v for v in highway.road.vehicles}
-        weights = tracks.bank.weights
+        weights = tracks.bank.maneuver_weights
         names = ("straight", "left", "right")
         tracked = set()
         for row, vid in enumerate(tracks.ids.tolist()):
@@ -222,7 +267,8 @@ class BehaviorEnv(gym.Env):
         for vid, vehicle in by_id.items():
             if vid not in tracked and vehicle is not highway.vehicle:
                 vehicle.color = MANEUVER_COLORS["untracked"]
-        frame = highway.render()
+        with _offscreen_video(highway.viewer is None):
+            frame = highway.render()
         if highway.viewer is not None and not highway.viewer.enabled:
             # highway-env disables drawing under SDL_VIDEODRIVER=dummy, which gives black
             # frames; offscreen surfaces draw fine, so enable it and draw again
@@ -237,6 +283,25 @@ class BehaviorEnv(gym.Env):
     def close(self) -> None:
         """Close highway-env and its viewer."""
         self.observer.close()
+
+
+@contextmanager
+def _offscreen_video(first: bool) -> Iterator[None]:
+    """While highway-env makes its viewer, let SDL take its dummy video driver.
+
+    The frames are offscreen surfaces, which need no display; without a driver named, SDL
+    probes Wayland and X11 first, and the Wayland probe prints "XDG_RUNTIME_DIR is invalid or
+    not set" on a machine without a desktop session. A driver the user chose is kept, and the
+    variable is restored afterwards (SDL reads it once, when the display starts).
+    """
+    if not first or "SDL_VIDEODRIVER" in os.environ:
+        yield
+        return
+    os.environ["SDL_VIDEODRIVER"] = "dummy"
+    try:
+        yield
+    finally:
+        os.environ.pop("SDL_VIDEODRIVER", None)
 
 
 def finite_space(space: spaces.Space, observation_type: Any) -> spaces.Space:

@@ -7,6 +7,11 @@ aligned with the lane, of length ``L`` and width ``W`` [m]. With ``dx = x_o - x_
     lateral overlap: |y_o - y_e| < (W_e + W_o) / 2
     closing speed c = (vx_e - vx_o) sign(dx)      (> 0 when the gap shrinks)
 
+A closing speed below :data:`CLOSING_TOLERANCE` = 1e-6 m/s in magnitude counts as none
+(``c = 0``): two vehicles at the same speed can differ by a rounding error (25 m/s minus a
+float one unit in the last place away is 3.6e-15 m/s), which would otherwise read as a
+collision course with a TTC of 1e16 s. At 1e-6 m/s a 1 m gap takes 11 days to close.
+
 * **TTC** = ``g / c`` when the vehicles overlap laterally and close in (0 when they already
   touch), otherwise ``inf``.
 * **Time headway** = ``g / vx_e`` for a leader ahead of the ego in its lane, otherwise ``inf``.
@@ -38,6 +43,8 @@ from behavior_id.core.argument_checks import positive_scalar
 
 #: Speed [m/s] towards the ego above which a vehicle ahead counts as oncoming.
 ONCOMING = 1.0
+#: Closing speeds [m/s] below this in magnitude count as zero: rounding, not closing.
+CLOSING_TOLERANCE = 1e-6
 
 
 def _pair(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray, other_size: np.ndarray
@@ -55,6 +62,7 @@ def _pair(ego: np.ndarray, other: np.ndarray, ego_size: np.ndarray, other_size: 
     half_width = 0.5 * (ego_size[..., 1] + other_size[..., 1])
     lateral = np.abs(other[..., 2] - ego[..., 2])
     closing = (ego[..., 1] - other[..., 1]) * np.sign(dx)
+    closing = np.where(np.abs(closing) < CLOSING_TOLERANCE, 0.0, closing)
     return dx, gap, half_width - lateral, closing, ego[..., 1], other[..., 1]
 
 

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 from PIL import Image
+from tqdm import tqdm
 
 from behavior_id.atomic_io import write_with
 from behavior_id.config_loading import ConfigError
@@ -22,8 +23,16 @@ from behavior_id.studies.traffic import Scenario, shapes
 FRAME = {"screen_width": 900, "screen_height": 200}
 
 
-def frames(scenario: Scenario, seed: int, seconds: float | None = None) -> list:
-    """The RGB frames of one episode, one per step (the first after the reset)."""
+def frames(scenario: Scenario, seed: int, seconds: float | None = None,
+           progress: bool = False) -> list:
+    """The RGB frames of one episode, one per step (the first after the reset).
+
+    Args:
+        scenario: The scenario.
+        seed: The episode's seed (>= 0).
+        seconds: Length [s] (default the scenario's duration).
+        progress: Show a progress bar over the steps.
+    """
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
     from behavior_id.adapters.planner_env import BehaviorEnv
     from behavior_id.core.risk_aware_planner import choose_action
@@ -38,7 +47,8 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None) -> list:
     obs, _ = env.reset(seed=seed)
     out = [env.render()]
     steps = scenario.steps if seconds is None else round(seconds * scenario.frequency)
-    for _ in range(steps):
+    for _ in tqdm(range(steps), desc=f"{scenario.scenario} render", unit="step",
+                  disable=not progress):
         risk_map = obs["risk_map"]
         action = choose_action(risk_map["p_collision"], risk_map["horizon"],
                                obs["action_mask"])
@@ -51,14 +61,27 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None) -> list:
 
 
 def render(scenario: Scenario, path: str | Path, seed: int = 0,
-           seconds: float | None = None) -> Path:
-    """Write the episode's GIF atomically (real time: one frame per step)."""
+           seconds: float | None = None, progress: bool = False) -> Path:
+    """Write the episode's GIF atomically (real time: one frame per step).
+
+    Args:
+        scenario: The scenario.
+        path: The GIF.
+        seed: The episode's seed, an integer >= 0.
+        seconds: Length [s] (default the scenario's duration).
+        progress: Show a progress bar over the steps.
+
+    Raises:
+        ConfigError: On a bad seed, length or file name, before any work.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0; got {seed!r}")
     if seconds is not None and not seconds > 0:
         raise ConfigError(f"--seconds must be > 0; got {seconds!r}")
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ConfigError(f"--out must name a .gif file; got {str(path)!r}")
-    images = [Image.fromarray(frame) for frame in frames(scenario, seed, seconds)]
+    images = [Image.fromarray(frame) for frame in frames(scenario, seed, seconds, progress)]
     duration = round(1000 * scenario.dt)  # [ms] per frame
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_with(path, lambda tmp: images[0].save(
