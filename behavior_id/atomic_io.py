@@ -53,6 +53,12 @@ def write_with(path: str | Path, writer: Callable[[Path], None]) -> Path:
     return path
 
 
+#: Tables of at least this many rows are written by :func:`behavior_id.csv_formatting.csv_bytes`
+#: (the same text as pandas' ``to_csv``, compiled: a replay's million-row ``tracks.csv`` took
+#: 16 s through pandas).
+COMPILED_ROWS = 20_000
+
+
 def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
     """Write a table as CSV atomically, with a fixed float format and no index.
 
@@ -63,6 +69,14 @@ def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
     Returns:
         The destination path.
     """
+    if len(frame) >= COMPILED_ROWS and all(
+            pd.api.types.is_numeric_dtype(t) or pd.api.types.is_bool_dtype(t)
+            or pd.api.types.is_object_dtype(t) or pd.api.types.is_string_dtype(t)
+            for t in frame.dtypes):
+        from behavior_id.csv_formatting import csv_bytes
+
+        text = csv_bytes(frame)
+        return write_with(path, lambda tmp: tmp.write_bytes(text))
     return write_with(path, lambda tmp: frame.to_csv(tmp, index=False,
                                                      float_format=CSV_FLOAT_FORMAT))
 

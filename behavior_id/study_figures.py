@@ -114,6 +114,9 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
     written = []
     summary = pd.read_csv(out / "summary.csv")
     events = pd.read_csv(out / "events.csv")
+    if "truth" in summary.columns:  # the figures show the simulator's intent
+        summary = summary[summary["truth"] == "intent"]
+        events = events[events["truth"] == "intent"]
     tracks_path = out / "tracks.csv"
     if tracks_path.is_file():
         tracks = pd.read_csv(tracks_path)

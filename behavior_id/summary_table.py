@@ -33,11 +33,14 @@ def markdown(summary: pd.DataFrame, maneuver: str = "all") -> str:
         The table, ending in a newline.
     """
     rows = summary[summary["maneuver"] == maneuver]
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    truth = "truth" in summary.columns  # scored against intent and against positions
+    columns = (*COLUMNS[:2], "truth", *COLUMNS[2:]) if truth else COLUMNS
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows.to_dict("records"):
         latency = (f"{_number(r['median_latency_s'])} [{_number(r['p10_latency_s'])}, "
                    f"{_number(r['p90_latency_s'])}]")
-        cells = [r["setting"], r["noise"], r["variant"], str(int(r["events"])),
+        cells = [r["setting"], r["noise"], *([r["truth"]] if truth else []), r["variant"],
+                 str(int(r["events"])),
                  _number(r["identified_pct"], 0), _number(r["before_crossing_pct"], 0), latency,
                  _number(r["within_0.5s_pct"], 0), _number(r["within_1s_pct"], 0),
                  _number(r["misclassified_pct"], 0),

@@ -324,7 +324,7 @@ def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate
     assert np.ptp(bank.model_x[0], axis=0).max() > 0
     combined, kept = bank.x.copy(), bank.model_x[1].copy()
     rule = LaneReference(uniform())
-    slots = rule.apply(bank, slots_at([0.0, 0.0]))
+    slots, _ = rule.apply(bank, slots_at([0.0, 0.0]))
     np.testing.assert_array_equal(centres_of(rule, slots), [4.0, 0.0])
     np.testing.assert_array_equal(bank.starts, [[4.0] * 3, [0.0] * 3])
     np.testing.assert_allclose(bank.model_x[0], np.broadcast_to(combined[0], (3, 4)), atol=1e-14)

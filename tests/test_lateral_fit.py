@@ -67,3 +67,20 @@ def test_bad_inputs_are_rejected():
         fit_lateral([np.zeros(50)], 0.0)
     with pytest.raises(ValueError, match="r must be > 0"):
         fit_lateral([np.zeros(50)], 0.1, r=-1.0)
+
+
+def test_the_curve_gain_is_recovered_where_the_lanes_bend_and_left_alone_where_not():
+    """On a lane whose centre swings laterally (an S-curve's c'' vx^2), a driver who follows
+    half of its acceleration (highway-env's controller, curve gain 0.5) is told from one
+    who follows it all; on straight lanes the gain is not fitted."""
+    rng = np.random.default_rng(3)
+    lengths = [400] * 80
+    inputs = [3.0 * np.sin(0.08 * np.arange(n) + rng.uniform(0, 6)) for n in lengths]
+    for gain in (0.5, 1.0):
+        segments = simulate_lateral(rng, lengths, 0.1, 0.5, 1.5, 0.05, 0.0025, 0.2,
+                                    inputs=inputs, curve_gain=gain)
+        fit = fit_lateral(segments, 0.1, inputs=inputs)
+        assert fit.curve_gain == pytest.approx(gain, abs=0.05)
+        assert fit.stiffness == pytest.approx(0.5, rel=0.15)
+    straight = fit_lateral(segments, 0.1, inputs=[np.zeros(n) for n in lengths])
+    assert straight.curve_gain == 1.0

@@ -135,3 +135,33 @@ def test_bad_options_are_one_line_exit_2_before_any_work(tmp_path, args, problem
     assert done.returncode == 2
     # argparse shows the usage above its one-line error
     assert problem in done.stderr.splitlines()[-1]
+
+
+def test_calibrate_on_recordings_writes_a_calibration_that_replay_reads(tmp_path):
+    path = tmp_path / "i80.toml"
+    done = behavior_id("calibrate", DATA / "ngsim_i80" / "i80_dev_A.csv.gz", "--lanes",
+                       I80_LANES, "--out", path)
+    assert done.returncode == 0, done.stderr
+    from behavior_id.studies import calibration_file
+
+    calibration = calibration_file.load(path)
+    # real lane keeping: a wander of a few tenths of a metre, a loose lane-keeping model
+    assert 0.2 < calibration.fitted["keep_offset_std_m"] < 0.6
+    assert calibration.bank.keep_noise > 0.05 and calibration.bank.keep_stiffness > 0
+    assert calibration.fitted["lane_changes"] < 10  # too few: the lane changes stay default
+    assert calibration.bank.change_noise is None
+    done = behavior_id("replay", DATA / "ngsim_i80" / "i80_dev_B.csv.gz", "--lanes", I80_LANES,
+                       "--calibration", path, "--noise", "0.05", "--out", tmp_path / "b",
+                       "--no-progress")
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_built_in_lateral_models_are_the_shipped_ngsim_calibration():
+    from behavior_id.core.maneuver_bank import SHAPE_FIELDS
+    from behavior_id.studies import calibration_file
+
+    shipped = calibration_file.load(Path(__file__).resolve().parents[1] / "results"
+                                    / "calibration" / "ngsim_dev_A.toml")
+    for name in SHAPE_FIELDS[1:7]:
+        assert getattr(calibration_file.DEFAULT_SHAPE, name) == pytest.approx(
+            getattr(shipped.bank, name), rel=5e-3), name

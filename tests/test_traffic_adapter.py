@@ -228,8 +228,9 @@ def test_runner_writes_tables_deterministically(tmp_path):
     every = summary[summary["maneuver"] == "all"]
     assert len(table) == 2 + len(every)
     first = every.iloc[0]
-    assert table[2].startswith(f"| {first['setting']} | {first['noise']} | {first['variant']} | "
-                               f"{int(first['events'])} |")
+    assert table[2].startswith(f"| {first['setting']} | {first['noise']} | {first['truth']} | "
+                               f"{first['variant']} | {int(first['events'])} |")
+    assert set(summary["truth"]) == {"intent", "positions"}  # both truths, each variant
     assert set(summary["noise"]) == {"white_5cm", "white_20cm"}
     tracks = pd.read_csv(tmp_path / "a" / "tracks.csv")
     assert {"vehicle_id", "p_left", "true_state"} <= set(tracks.columns)

@@ -128,25 +128,38 @@ def build(name: str, config: ManeuverBankConfig, dt: float, lane_map: LaneMap,
     shape = config.shape(shape)
     r = config.R if config.R is not None else max(white_std ** 2, 1e-4)
     floor = config.weight_floor if recipe.estimator == "mmae_floor" else 0.0
-    transition = (transition_matrix(3, 1.0 - dt / config.imm_sojourn)
-                  if recipe.estimator == "imm" else None)
-    straight, lane_change = config.process_noise(dt, recipe.models)
+    if recipe.models == "lane_target" and floor and config.lane_weight_floor is not None:
+        floor = config.lane_weight_floor
+    stay = 1.0 - dt / config.imm_sojourn
+    straight, lane_change = config.process_noise(dt, recipe.models, shape)
     Q = np.stack([straight, lane_change, lane_change])
     P0 = config.initial_covariance()
     width = lane_map.typical_width
-    if recipe.models == "lane_target":
+    if recipe.models == "lane_target":  # the rule's settings are checked there
         models = lane_target_models(width, shape.stiffness, shape.damping,
                                     config.keep_gains(shape))
-        if config.Q_drift_per_s is not None:  # lane keeping, drifting: a second straight
-            models.insert(1, models[0])
-            Q = np.stack([straight, config.drift_noise(dt), lane_change, lane_change])
+        if config.has_drift:  # lane keeping, drifting: a second straight
+            keep_y, keep_v = config.keep_gains(shape)
+            models.insert(1, LaneTarget("straight", width,
+                                        config.drift_stiffness or keep_y,
+                                        config.drift_damping or keep_v))
+            Q = np.stack([straight, config.drift_noise(dt, shape), lane_change, lane_change])
+        transition = (transition_matrix(len(models), stay) if recipe.estimator == "imm"
+                      else None)
         return TrackedBank(models, dt, Q,
                            r * np.eye(2), P0, config.initial_speed, weight_floor=floor,
                            anchoring=LaneReference(lane_map, config.settle_fraction,
-                                                   noise_margin=config.noise_margin),
+                                                   noise_margin=config.noise_margin,
+                                                   reversal=config.reversal,
+                                                   bias_time=config.keep_bias_time,
+                                                   bias_limit=config.keep_bias_limit,
+                                                   dormant_weight=config.lane_dormant_weight,
+                                                   curve_gain=(1.0 if shape.curve_gain is None
+                                                               else shape.curve_gain)),
                            transition=transition)
     anchoring = (LaneAnchoring(width, config.dormant_weight, noise_margin=config.noise_margin)
                  if recipe.lane_rule == "reanchor" else None)
+    transition = transition_matrix(3, stay) if recipe.estimator == "imm" else None
     return TrackedBank(maneuver_models(width, shape.length), dt, Q, r * np.eye(2), P0,
                        config.initial_speed, weight_floor=floor, anchoring=anchoring,
                        transition=transition)

@@ -290,6 +290,11 @@ class LaneMap:
         return cls(reference, lanes, name)
 
     @property
+    def parallel(self) -> bool:
+        """Whether every lane is parallel to the reference (its centre and width constant)."""
+        return all(lane.constant for lane in self.lanes)
+
+    @property
     def typical_width(self) -> float:
         """The median lane width [m] over every lane's stations."""
         return float(np.median(np.concatenate([lane.width for lane in self.lanes])))

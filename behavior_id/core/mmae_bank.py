@@ -134,12 +134,13 @@ class MMAEBank:
         """
         n, m = self.n_tracks, self.n_models
         z = check.float_array("z", z, [(n, 2)])
-        missing = np.isnan(z)
-        partial = missing.any(axis=1) & ~missing.all(axis=1)
-        if partial.any() or np.isinf(z).any():
-            bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
-            raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
-                             f"got {check.show(z[bad])}")
+        if not np.isfinite(z).all():  # the detailed check only when something is off
+            missing = np.isnan(z)
+            partial = missing.any(axis=1) & ~missing.all(axis=1)
+            if partial.any() or np.isinf(z).any():
+                bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
+                raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
+                                 f"got {check.show(z[bad])}")
         if n == 0:
             return
         s = self.state

@@ -16,8 +16,11 @@ steps (a NaN row is a sample not recorded), by these rules:
    (rule 5).
 4. **Onset** of a lane change: the first sample of the run, up to the crossing, over which the
    vehicle moves towards the new lane (``direction * e' > onset_speed`` on the offset from the
-   old slot's centre); the crossing itself if there is no such run. The search does not reach
-   back past the end of the track's previous event. The central difference sees motion up to
+   old slot's centre), pauses of up to ``pause`` seconds included while the vehicle is more
+   than ``pause_offset`` lane widths towards the line (waiting there for a gap; a move back,
+   ``direction * e' < -onset_speed``, ends the run); the
+   crossing itself if there is no such run. The search does not reach back past the end of
+   the track's previous event. The central difference sees motion up to
    ``speed_window`` early, so the onset is then the first sample of the run's first
    ``2 speed_window`` after which the offset itself moves on faster than ``onset_speed``.
 5. **End**: the first sample at or after the crossing that is within ``settle_fraction`` lane
@@ -34,7 +37,8 @@ steps (a NaN row is a sample not recorded), by these rules:
    ``warmup`` after its track's first, outside every event and excursion and the ``grace``
    seconds after its end.
 
-Steps are integer grid indices (time = step * dt); a track's rows must be sorted by step.
+Steps are integer grid indices (time = step * dt); a track's rows must be sorted by step, and
+steps missing between them are samples not recorded.
 """
 
 from __future__ import annotations
@@ -59,6 +63,10 @@ class PositionTruthRule:
     Attributes:
         speed_window: Half-width of the central difference of the lateral offset [s].
         onset_speed: Lateral speed towards the new lane that counts as moving there [m/s].
+        pause: Longest stretch [s] within the move towards the new lane in which it does not
+            move on (nor back): a vehicle that waits at the line for a gap.
+        pause_offset: A pause counts only this far from the old lane's centre towards the
+            new one [lane widths], so that slow drift in the lane does not.
         settle_fraction: Distance from the new lane's centre that ends a lane change [lane
             widths].
         bounce_within: A crossing back within this time makes a bounce [s].
@@ -72,6 +80,8 @@ class PositionTruthRule:
 
     speed_window: float = 0.2
     onset_speed: float = 0.1
+    pause: float = 2.0
+    pause_offset: float = 0.25
     settle_fraction: float = 0.1
     bounce_within: float = 2.0
     excursion_fraction: float = 0.3
@@ -80,12 +90,12 @@ class PositionTruthRule:
     min_track: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("speed_window", "bounce_within", "min_track"):
+        for name in ("speed_window", "bounce_within", "min_track", "pause"):
             positive_scalar(name, getattr(self, name))
         for name in ("onset_speed", "warmup", "grace"):
             if real_number(name, getattr(self, name)) < 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)!r}")
-        for name in ("settle_fraction", "excursion_fraction"):
+        for name in ("settle_fraction", "excursion_fraction", "pause_offset"):
             if not 0 < real_number(name, getattr(self, name)) < 0.5:
                 raise ValueError(f"{name} must be in (0, 0.5); got {getattr(self, name)!r}")
 
@@ -170,8 +180,24 @@ def position_truth(track: np.ndarray, step: np.ndarray, s: np.ndarray, d: np.nda
         if (k[ok][-1] - k[ok][0]) * dt < rule.min_track if ok.any() else True:
             too_short.append(track[rows[0]])
             continue
-        _one_track(track[rows[0]], rows, k, s[rows], d[rows], ok, row[rows], shift[rows],
-                   lanes, dt, h, warmup, grace, bounce, rule, events, straight)
+        if np.all(np.diff(k) == 1):
+            _one_track(track[rows[0]], rows, k, s[rows], d[rows], ok, row[rows], shift[rows],
+                       lanes, dt, h, warmup, grace, bounce, rule, events, straight)
+            continue
+        # steps missing between its rows: the track's whole grid, the missing ones unrecorded
+        grid = np.arange(k[0], k[-1] + 1)
+        at = k - k[0]
+        full = {name: np.full(len(grid), fill) for name, fill in
+                (("s", np.nan), ("d", np.nan), ("row", 0), ("shift", 0))}
+        full["s"][at], full["d"][at] = s[rows], d[rows]
+        full["row"][at], full["shift"][at] = row[rows], shift[rows]
+        ok_full = np.zeros(len(grid), dtype=bool)
+        ok_full[at] = ok
+        mask = np.zeros(len(grid), dtype=bool)
+        _one_track(track[rows[0]], np.arange(len(grid)), grid, full["s"], full["d"], ok_full,
+                   full["row"], full["shift"], lanes, dt, h, warmup, grace, bounce, rule,
+                   events, mask)
+        straight[rows] = mask[at]
     return PositionTruth(
         events={name: (np.asarray(values, dtype=object) if name in ("label", "track")
                        else np.asarray(values, dtype=np.int64))
@@ -198,7 +224,7 @@ def _one_track(tid, rows, k, s, d, ok, row, shift, lanes, dt, h, warmup, grace, 
         old = lanes.slot_geometry(s_f, np.full(n, row[b]), np.full(n, shift[b]))
         new = lanes.slot_geometry(s_f, np.full(n, row[c]), np.full(n, shift[c]))
         direction = 1 if new.centre[c] > old.centre[c] else -1
-        onset = _onset(d, old.centre, ok, direction, c, last_end, h, dt, rule)
+        onset = _onset(d, old.centre, old.width, ok, direction, c, last_end, h, dt, rule)
         back = change[i + 1] if i + 1 < len(change) else None
         if back is not None and slot[back] == slot[b] and k[back] - k[c] <= bounce:
             # in and out across a line: over once it has settled back in the first slot
@@ -249,14 +275,23 @@ def _one_track(tid, rows, k, s, d, ok, row, shift, lanes, dt, h, warmup, grace, 
         events["label"].append(label)
 
 
-def _onset(d, centre, ok, direction, crossing, last_end, h, dt, rule) -> int:
+def _onset(d, centre, width, ok, direction, crossing, last_end, h, dt, rule) -> int:
     """The first sample of the run up to ``crossing`` moving towards the new lane."""
     e = _fill(np.where(ok, d - centre, np.nan))
-    towards = direction * _rate(e, h, dt) > rule.onset_speed
-    j = crossing - 1
-    while j > last_end and j >= 0 and towards[j]:
+    rate = direction * _rate(e, h, dt)
+    towards, back = rate > rule.onset_speed, rate < -rule.onset_speed
+    longest = round(rule.pause / dt)
+    j, start, paused = crossing - 1, crossing, 0
+    while j > last_end and j >= 0 and not back[j]:
+        if towards[j]:
+            start, paused = j, 0
+        elif direction * e[j] > rule.pause_offset * width[j]:
+            paused += 1  # waiting at the line: the move goes on unless it lasts too long
+            if paused > longest:
+                break
+        else:
+            break
         j -= 1
-    start = j + 1
     if start >= crossing:
         return crossing
     # the central difference sees the motion up to h samples early: the first sample after

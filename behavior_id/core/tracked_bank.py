@@ -56,6 +56,8 @@ class TrackedBank:
         self.ids = np.empty(0, dtype=np.int64)
         #: Origin slot ``(lane row, shift)`` per track (:mod:`.lane_reference`; else zeros).
         self.slots = np.empty((0, 2), dtype=np.int64)
+        #: Each track's own lateral offset in its lane [m] (:mod:`.lane_reference`; else 0).
+        self.bias = np.empty(0)
 
     def update(self, ids: np.ndarray, z: np.ndarray, direction: np.ndarray | None = None
                ) -> None:
@@ -91,6 +93,7 @@ class TrackedBank:
             if not keep.all():
                 self.bank.keep_tracks(keep)
                 self.ids, self.slots, at = self.ids[keep], self.slots[keep], at[keep]
+                self.bias = self.bias[keep]
             # new ids need a first measurement to be born; until then they are not tracked
             known = np.zeros(len(ids), dtype=bool)
             known[order[at]] = True
@@ -111,7 +114,9 @@ class TrackedBank:
                 self.bank.set_starts(starts)
             self.ids = np.concatenate([self.ids, ids[new]])
             self.slots = np.concatenate([self.slots, born])
+            self.bias = np.concatenate([self.bias, np.zeros(len(born))])
         if isinstance(self.anchoring, LaneReference):
-            self.slots = self.anchoring.apply(self.bank, self.slots)
+            self.slots, self.bias = self.anchoring.apply(self.bank, self.slots, int(new.sum()),
+                                                         self.bias)
         elif self.anchoring is not None:
             self.anchoring.apply(self.bank)

@@ -29,14 +29,24 @@ from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.position_truth import PositionTruthRule
 
-#: The lane-change shape a replay assumes when neither the calibration nor the bank sets one:
-#: highway-env's controller at 3 s and 1 s (scenarios' ``realistic`` setting), about the
-#: gains of real highway lane changes. Calibrate for your traffic.
-DEFAULT_SHAPE = LaneChangeShape(length=150.0, stiffness=0.33, damping=1.0)
+#: The lateral models a replay assumes when its calibration sets none: real traffic's, the
+#: fit to the NGSIM development data (I-80 part A and six US-101 files,
+#: ``results/calibration/ngsim_dev_A.toml``, made by the README's ``behavior-id calibrate``
+#: command; a test checks they agree), rounded to three digits. The length is the sinusoidal
+#: variants' (a 5 s lane change at 30 m/s). Calibrate for your traffic.
+DEFAULT_SHAPE = LaneChangeShape(length=150.0, stiffness=0.501, damping=1.24,
+                                keep_stiffness=0.258, keep_damping=1.92, keep_noise=0.154,
+                                change_noise=0.219)
+
+
+#: The main bank's structure, as the scenario files set it (README, "Detection on traffic
+#: the models were not built on"): tuned on the development data, not calibrated per source.
+MAIN_STRUCTURE = {"lane_weight_floor": 3e-4, "drift_ratio": 8.0, "drift_stiffness": 1.0,
+                  "drift_damping": 3.0, "reversal": True}
 
 
 def _replay_bank() -> ManeuverBankConfig:
-    return ManeuverBankConfig(variants=("lane_target",))
+    return ManeuverBankConfig(variants=("lane_target",), **MAIN_STRUCTURE)
 
 
 @dataclass(frozen=True)

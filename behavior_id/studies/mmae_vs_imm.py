@@ -169,6 +169,8 @@ def traffic_table(paths: tuple[str, ...]) -> pd.DataFrame:
                               f"behavior-id run scenarios/<name>.toml)")
         summary = pd.read_csv(path)
         summary = summary[summary["maneuver"] == "all"]
+        if "truth" in summary.columns:  # the simulator's intent, as before positions were
+            summary = summary[summary["truth"] == "intent"]
         missing = sorted(set(TRAFFIC_VARIANTS.values()) - set(summary["variant"]))
         if missing:
             raise ConfigError(f"traffic: {path} has no rows of variant {missing[0]!r}")

@@ -86,31 +86,38 @@ def identify_by_age(identifier: TrafficIdentifier, track: np.ndarray, step: np.n
 
     Returns:
         Per variant, the estimate table (:data:`ESTIMATE_COLUMNS`, ``vehicle`` the track
-        index), sorted by track and step like the grid rows.
+        index), row for row the grid rows.
     """
+    n = len(track)
     age = step - first[track]
-    order = np.lexsort((track, age))
+    # grid row of (track, age): the track's first row plus its age
+    start = np.zeros(len(first), dtype=np.int64)
+    start[track[::-1]] = np.arange(n)[::-1]  # the first of each track's rows
+    order = np.argsort(age, kind="stable")  # by age, tracks in order within an age
     cuts = np.flatnonzero(np.diff(age[order])) + 1
-    parts: dict[str, list[np.ndarray]] = {name: [] for name in identifier.banks}
+    values = {name: np.full((n, 7), np.nan) for name in identifier.banks}
+    a = 0
 
     def collect(name: str, tracked: TrackedBank) -> None:
         b = tracked.bank
-        parts[name].append(np.column_stack([first[tracked.ids] + a, tracked.ids,
-                                            b.maneuver_weights, b.x]))
+        rows = start[tracked.ids] + a
+        out = values[name]
+        out[rows, :3] = b.maneuver_weights
+        out[rows, 3:] = b.x
 
-    for rows in np.split(order, cuts):
+    for rows in np.split(order, cuts) if n else []:
         a = int(age[rows[0]])
         ids = track[rows]
         identifier.step(ids, road[rows], direction[ids], after=collect)
         if progress is not None:
             progress(len(rows))
-    out = {}
-    for name, chunks in parts.items():
-        table = np.concatenate(chunks) if chunks else np.empty((0, len(ESTIMATE_COLUMNS)))
-        frame = pd.DataFrame(table, columns=ESTIMATE_COLUMNS)
-        frame[["step", "vehicle"]] = frame[["step", "vehicle"]].astype(np.int64)
-        out[name] = frame.sort_values(["vehicle", "step"], kind="stable").reset_index(drop=True)
-    return out
+    frames = {}
+    for name, table in values.items():
+        frame = pd.DataFrame(table, columns=ESTIMATE_COLUMNS[2:])
+        frame.insert(0, "vehicle", track)
+        frame.insert(0, "step", step)
+        frames[name] = frame
+    return frames
 
 
 def replay_recording(recording: Recording, calibration: Calibration, noise: NoiseModel,

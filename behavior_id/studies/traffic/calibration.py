@@ -18,23 +18,33 @@ from behavior_id.studies.traffic.scenario import Scenario
 from behavior_id.studies.traffic.simulation import CALIBRATION_SEED0, events_of, record
 
 #: The calibrated columns of ``calibration.csv``, in the order of :class:`LaneChangeShape`.
-CALIBRATED = ("length_m", "stiffness_per_s2", "damping_per_s")
+CALIBRATED = ("length_m", "stiffness_per_s2", "damping_per_s", "keep_stiffness_per_s2",
+              "keep_damping_per_s", "keep_noise_m2ps3", "change_noise_m2ps3", "curve_gain")
+#: What each fitted bank value is called in ``calibration.csv``.
+COLUMN_OF = {"stiffness": "stiffness_per_s2", "damping": "damping_per_s",
+             "keep_stiffness": "keep_stiffness_per_s2", "keep_damping": "keep_damping_per_s",
+             "keep_noise": "keep_noise_m2ps3", "change_noise": "change_noise_m2ps3",
+             "curve_gain": "curve_gain"}
 
 
 def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
-    """Measure the lane-change length and duration of every setting at the scenario's speeds.
+    """Measure every setting's traffic: its lane changes' length, and the lateral models.
 
-    Completed (not aborted) lane changes of ``calibration_seeds`` episodes are measured from
-    onset to end: the median longitudinal distance is the sinusoidal banks' L, and a least-squares
-    fit of the lateral acceleration gives the lane-target banks' gains
-    (:func:`~behavior_id.core.lane_target.fit_gains`).
+    ``calibration_seeds`` episodes are simulated per setting. Their completed (not aborted)
+    lane changes, by the simulator's intent, are measured from onset to end: the median
+    longitudinal distance is the sinusoidal banks' L. The lane-target models' gains and noises
+    come from a maximum-likelihood fit (:mod:`behavior_id.studies.lateral_calibration`) of the
+    lane-keeping and lane-change stretches that the positions show, as for any recording.
+
+    Raises:
+        ConfigError: If a setting's episodes hold too few lane changes to fit.
     """
-    from behavior_id.core.lane_target import fit_gains
+    from behavior_id.studies.lateral_calibration import MIN_LANE_CHANGES, fit_segments, segments_of
 
     seeds = [CALIBRATION_SEED0 + i for i in range(scenario.calibration_seeds)]
     table = []
     for setting in scenario.lane_change:
-        lengths, durations, speeds, offsets, ys = [], [], [], [], []
+        lengths, durations, speeds, parts = [], [], [], []
         for episode in record(scenario, setting, seeds, progress):
             rows = episode.rows
             events = events_of(rows, episode.lanes.typical_width,
@@ -47,21 +57,22 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
                 lengths.append(x1 - x0)
                 durations.append((event.end - event.onset) * scenario.dt)
                 speeds.append(by_key.loc[(event.vehicle, event.onset), "speed"])
-                span = by_key.loc[event.vehicle].loc[event.onset:event.end]
-                offsets.append(span["target_offset"].to_numpy())
-                ys.append(span["y"].to_numpy())
-        if not lengths:
+            parts.append(segments_of(rows["vehicle"].to_numpy(), rows["step"].to_numpy(),
+                                     rows["x"].to_numpy(), rows["y"].to_numpy(), episode.lanes,
+                                     scenario.dt, scenario.position_rule))
+        values, reading = fit_segments(parts, scenario.dt)
+        if not lengths or "stiffness" not in values or "keep_stiffness" not in values:
             raise ConfigError(f"scenario {scenario.scenario!r}, lane_change {setting.name!r}: "
-                              "no completed lane change to calibrate on")
-        stiffness, damping, residual = fit_gains(offsets, ys, scenario.dt)
+                              f"too few lane changes (under {MIN_LANE_CHANGES}) or too little "
+                              "lane keeping to calibrate on")
+        values.setdefault("curve_gain", 1.0)  # straight lanes: the models follow them exactly
         table.append({"setting": setting.name, "events": len(lengths),
                       "length_m": float(np.median(lengths)),
                       "duration_s": float(np.median(durations)),
                       "speed_mps": float(np.median(speeds)),
-                      "stiffness_per_s2": stiffness, "damping_per_s": damping,
-                      "accel_residual_mps2": residual})
+                      **{COLUMN_OF[key]: value for key, value in values.items()},
+                      **{key: value for key, value in reading.items()}})
     return pd.DataFrame(table)
-
 
 
 def calibration_path(out_dir: Path) -> Path:
@@ -85,7 +96,8 @@ def shapes(scenario: Scenario, out_dir: Path, progress: bool) -> dict[str, LaneC
             or not set(CALIBRATED) <= set(table.columns)):
         write_csv(calibrate(scenario, progress), path)
         table = pd.read_csv(path)  # the written (rounded) values, as every later run reads them
-    return {row.setting: bank.shape(LaneChangeShape(*(getattr(row, c) for c in CALIBRATED)))
+    return {row.setting: bank.shape(LaneChangeShape(*(float(getattr(row, c))
+                                                      for c in CALIBRATED)))
             for row in table.itertuples()}
 
 

@@ -11,10 +11,11 @@ from pathlib import Path
 import pandas as pd
 
 from behavior_id.atomic_io import write_csv, write_text
+from behavior_id.core.position_truth import position_truth
 from behavior_id.core.traffic_metrics import LABELS
 from behavior_id.studies.traffic.calibration import shapes
 from behavior_id.studies.traffic.scenario import Scenario
-from behavior_id.studies.traffic.scoring import evaluate, summarize
+from behavior_id.studies.traffic.scoring import evaluate, evaluate_positions, summarize
 from behavior_id.studies.traffic.simulation import events_of
 from behavior_id.studies.traffic_risk import summarize_risk
 from behavior_id.study_figures import plot_traffic
@@ -61,11 +62,17 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
                 risk_tables.append(risk.events().assign(**label, seed=seed))
                 if seed < scenario.tracks_seeds and k == 0:
                     map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
+            positions = position_truth(rows["vehicle"].to_numpy(), rows["step"].to_numpy(),
+                                       rows["x"].to_numpy(), rows["y"].to_numpy(), lanes,
+                                       scenario.dt, scenario.position_rule)
             for variant, est in estimates.items():
                 scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
                 tags = {**label, "variant": variant, "seed": seed}
-                event_tables.append(scored.assign(**tags))
-                alarm_rows.append({**tags, **fa})
+                event_tables.append(scored.assign(**tags, truth="intent"))
+                alarm_rows.append({**tags, **fa, "truth": "intent"})
+                seen, fa_seen, _, _ = evaluate_positions(scenario, positions, est, rows)
+                event_tables.append(seen.assign(**tags, truth="positions"))
+                alarm_rows.append({**tags, **fa_seen, "truth": "positions"})
                 for i, name in enumerate(LABELS):
                     confusion_rows.append({**tags, "true": name,
                                            **{f"pred_{p}": int(counts[i, j])
@@ -73,10 +80,10 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
                 if variant == scenario.bank.main_variant and seed < scenario.tracks_seeds:
                     track_tables.append(_track_rows(est, truth, scenario.dt, tags))
     events = pd.concat(event_tables, ignore_index=True) if event_tables else pd.DataFrame()
-    front = ["scenario", "setting", "noise", "variant", "seed"]
+    front = ["scenario", "setting", "noise", "truth", "variant", "seed"]
     events = events[front + [c for c in events.columns if c not in front]]
     alarms = pd.DataFrame(alarm_rows)
-    summary = summarize(events, alarms)
+    summary = summarize(events, alarms, ("setting", "noise", "truth", "variant"))
     summary.insert(0, "scenario", scenario.scenario)
     conf = (pd.DataFrame(confusion_rows).groupby(["scenario", "setting", "noise", "variant",
                                                   "true"], sort=False).sum(numeric_only=True)

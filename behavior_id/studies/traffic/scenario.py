@@ -6,6 +6,7 @@ strict loading of :mod:`behavior_id.config_loading`).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.maneuver_bank import ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.position_truth import PositionTruthRule
 from behavior_id.core.reference_path import ReferencePath
 from behavior_id.core.risk_map import ACTIONS
 
@@ -299,6 +301,10 @@ class Scenario:
         description: Free text.
         env_config: highway-env configuration overrides (unknown keys are rejected).
         bank: Bank parameters.
+        truth: The rule that reads lane changes from positions (:mod:`.position_truth`),
+            which the runs score beside the simulator's intent and the calibration cuts the
+            traffic with; its ``warmup`` and ``grace`` are the scenario's own
+            (:attr:`position_rule`).
         risk: Risk assessment settings (prediction horizon, thresholds, the ego's limits).
         actors: Scripted vehicles placed around the ego.
         expect: Risk classes the scenario must produce.
@@ -325,6 +331,7 @@ class Scenario:
     description: str = ""
     env_config: dict[str, Any] = field(default_factory=dict)
     bank: ManeuverBankConfig = field(default_factory=ManeuverBankConfig)
+    truth: PositionTruthRule = field(default_factory=PositionTruthRule)
     risk: RiskSettings = field(default_factory=RiskSettings)
     actors: tuple[Actor, ...] = ()
     expect: tuple[ExpectedRisk, ...] = ()
@@ -392,6 +399,11 @@ class Scenario:
     def dt(self) -> float:
         """Sampling time [s]."""
         return 1.0 / self.frequency
+
+    @property
+    def position_rule(self) -> PositionTruthRule:
+        """The truth-from-positions rule, with the scenario's warm-up and grace."""
+        return dataclasses.replace(self.truth, warmup=self.warmup, grace=self.grace)
 
     @property
     def steps(self) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from behavior_id.core.position_truth import PositionTruth
 from behavior_id.core.traffic_metrics import (
     LABELS,
     confusion,
@@ -31,8 +32,9 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
 
     Straight driving, where false alarms are counted, is every estimate row whose vehicle
     targets no other lane and is within 0.1 lane widths of its lane's centre (from the
-    simulator), outside any lane-change event and its grace period, after the track's warm-up.
-    Aborted events are not scored, but their windows are not straight driving either.
+    simulator), has not crashed and is not backing up, outside any lane-change event and its
+    grace period, after the track's warm-up. Aborted events are not scored, but their windows
+    are not straight driving either.
 
     Returns:
         As :func:`score`.
@@ -41,10 +43,58 @@ def evaluate(scenario: Scenario, events: pd.DataFrame, estimates: pd.DataFrame,
         pd.MultiIndex.from_arrays([estimates["vehicle"].to_numpy(),
                                    estimates["step"].to_numpy()]))
     straight = ((at["side"].to_numpy() == 0)
-                & (np.abs(at["target_offset"].to_numpy()) <= 0.1 * lane_width))
+                & (np.abs(at["target_offset"].to_numpy()) <= 0.1 * lane_width)
+                & ~_crashed(at))
     return score(estimates, at[["x", "y"]].to_numpy(), events.assign(scored=~events["aborted"]),
                  straight, scenario.dt, round(scenario.warmup * scenario.frequency),
                  round(scenario.grace * scenario.frequency), scenario.threshold)
+
+
+def evaluate_positions(scenario: Scenario, truth: PositionTruth, estimates: pd.DataFrame,
+                       rows: pd.DataFrame
+                       ) -> tuple[pd.DataFrame, dict[str, float], np.ndarray, pd.Series]:
+    """Score one variant on one simulated episode, with the truth read from positions.
+
+    The same truth as for recordings (:mod:`behavior_id.core.position_truth`), so that every
+    source is scored the same way; a vehicle that has crashed or backs up (the simulator says
+    so) does not drive straight.
+
+    Args:
+        scenario: The scenario (its sampling time, warm-up, grace and threshold).
+        truth: The episode's truth from positions, over its rows (``vehicle`` as track).
+        estimates: The variant's estimate table.
+        rows: The episode's rows (sorted by vehicle and step, as ``truth``).
+
+    Returns:
+        As :func:`score`.
+    """
+    index = pd.MultiIndex.from_arrays([rows["vehicle"].to_numpy(), rows["step"].to_numpy()])
+    at = pd.MultiIndex.from_arrays([estimates["vehicle"].to_numpy(),
+                                    estimates["step"].to_numpy()])
+    straight = pd.Series(truth.straight & ~_crashed(rows), index=index).reindex(
+        at, fill_value=False).to_numpy()
+    true_xy = rows.set_index(["vehicle", "step"])[["x", "y"]].reindex(at).to_numpy()
+    events = pd.DataFrame({"vehicle": truth.events["track"].astype(np.int64),
+                           "onset": truth.events["onset"], "crossing": truth.events["crossing"],
+                           "end": truth.events["end"], "direction": truth.events["direction"],
+                           "scored": truth.events["label"] == "lane_change"})
+    return score(estimates, true_xy, events, straight, scenario.dt,
+                 round(scenario.warmup * scenario.frequency),
+                 round(scenario.grace * scenario.frequency), scenario.threshold)
+
+
+def _crashed(rows: pd.DataFrame) -> np.ndarray:
+    """Rows of a vehicle not driving in its lane, so not driving straight.
+
+    It has crashed (the simulator says so), or backs up (its speed below zero: highway-env's
+    IDM lets a vehicle stopped at the end of an on-ramp roll back).
+    """
+    out = np.zeros(len(rows), dtype=bool)
+    if "crashed" in rows.columns:
+        out |= rows["crashed"].fillna(False).to_numpy(dtype=bool)
+    if "speed" in rows.columns:
+        out |= rows["speed"].to_numpy(dtype=np.float64) < 0
+    return out
 
 
 def score(estimates: pd.DataFrame, true_xy: np.ndarray, events: pd.DataFrame,

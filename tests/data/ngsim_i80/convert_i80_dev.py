@@ -7,6 +7,9 @@ first argument) and writes, beside this script:
   ``track_id`` = ``vehicle_id``, ``t`` = ``t_s``, ``x`` = ``x_m``, ``y`` = ``y_m``, ``lane`` =
   ``lane`` (all rows, values unchanged; the source is already in a road frame, x along
   travel, y to the left, lane growing to the left);
+* ``i80_dev_A.csv.gz`` and ``i80_dev_B.csv.gz``: the same rows split in two halves by vehicle
+  (NGSIM Vehicle_ID ``vehicle_id // 100``, all even in this file, is ``0`` or ``2`` modulo 4):
+  part A to calibrate on, part B to evaluate on;
 * ``i80_dev_lanes.csv``: its lane map, ``lane, centre, width`` = the source's ``lane``,
   ``lane_centre_m`` (the lane's median y), ``lane_width_m`` (3.66 m);
 * ``i80_dev_ngsim_layout.csv.gz``: some of the same rows back-converted to NGSIM's published
@@ -56,6 +59,10 @@ def main(source: Path = SOURCE) -> None:
                          "x": df["x_m"].map("{:.2f}".format),
                          "y": df["y_m"].map("{:.2f}".format), "lane": df["lane"]})
     write_gzip(HERE / "i80_dev_road_frame.csv.gz", road.to_csv(index=False, lineterminator="\n"))
+    part = (df["vehicle_id"] // 100) % 4
+    for name, rest in (("A", 0), ("B", 2)):
+        write_gzip(HERE / f"i80_dev_{name}.csv.gz",
+                   road[part.to_numpy() == rest].to_csv(index=False, lineterminator="\n"))
     lanes = (df.groupby("lane")[["lane_centre_m", "lane_width_m"]].first().reset_index()
              .rename(columns={"lane_centre_m": "centre", "lane_width_m": "width"}))
     (HERE / "i80_dev_lanes.csv").write_text(lanes.to_csv(index=False, lineterminator="\n"))
