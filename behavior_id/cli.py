@@ -92,7 +92,8 @@ def read_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | None) 
 
 
 def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, noise: float,
-                seed: int, calibration: Path | None, out: Path, progress: bool):
+                seed: int, calibration: Path | None, out: Path, progress: bool,
+                tracks: bool = True):
     """Read recordings (and a calibration), then replay them into ``out``; see ``replay``."""
     from behavior_id.studies import calibration_file
     from behavior_id.studies.replay import replay
@@ -102,7 +103,7 @@ def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, nois
     recordings = read_recordings(paths, fmt, lanes)
     source = paths[0].name if len(paths) == 1 else f"{paths[0].name} and {len(paths) - 1} more"
     return replay(recordings, settings, out, noise_std=noise, seed=seed, source=source,
-                  progress=progress)
+                  progress=progress, tracks=tracks)
 
 
 def calibrate_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | None,
@@ -473,10 +474,14 @@ def parser() -> argparse.ArgumentParser:
                              "built-in settings of the main bank")
     replay.add_argument("--out", help="output folder (default results/replay/<first file's "
                                       "stem>)")
+    replay.add_argument("--no-tracks", action="store_true",
+                        help="leave out tracks.csv (per track and sample: the table that "
+                             "grows with the file)")
     replay.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop, the "
-                                             "observer's overhead, the sweep's speed-up, and "
-                                             "their memory")
+                                             "observer's overhead, the sweep's speed-up, "
+                                             "their memory, a replay's throughput and SUMO "
+                                             "with the observer against real time")
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
     bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
@@ -487,6 +492,12 @@ def parser() -> argparse.ArgumentParser:
                        help="vehicle counts for the observer overhead on highway-v0")
     bench.add_argument("--observer-steps", type=_positive_int, default=100,
                        help="highway-env steps timed per vehicle count")
+    bench.add_argument("--replay-tracks", type=_positive_int, default=2000,
+                       help="vehicles in the synthetic road-frame CSV whose replay is timed")
+    bench.add_argument("--sumo-vehicles", type=_positive_int, nargs="+", default=[100, 1000],
+                       help="vehicles on the road for SUMO plus the observer")
+    bench.add_argument("--sumo-seconds", type=_positive_float, default=60.0,
+                       help="simulated seconds timed per SUMO run")
     bench.add_argument("--sweep-cells", type=_positive_int, default=8,
                        help="episodes of the sweep timed with 1 and with 2 local workers")
     bench.add_argument("--out", default="results/benchmarks",
@@ -624,7 +635,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = writable_folder(args.out if args.out is not None
                                   else Path("results") / "replay" / _stem(args.path[0]))
             summary = replay_file(args.path, args.format, args.lanes, args.noise, args.seed,
-                                  args.calibration, out, not args.no_progress)
+                                  args.calibration, out, not args.no_progress,
+                                  tracks=not args.no_tracks)
             print(markdown(summary.rename(columns={"source": "setting"})), end="")
             print(f"wrote {out}/")
         elif args.command == "benchmark":
@@ -639,6 +651,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             from behavior_id.sweep_benchmark import run_sweep_benchmark
 
             table = run_sweep_benchmark(args.sweep_cells, out)
+            print(table.to_string(index=False))
+            from behavior_id.replay_benchmark import run_replay_benchmark
+
+            table = run_replay_benchmark(args.replay_tracks, out_dir=out)
+            print(table.to_string(index=False))
+            from behavior_id.sumo_benchmark import run_sumo_benchmark
+
+            table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
             print(table.to_string(index=False))
         elif args.command == "soak":
             from behavior_id.soak_benchmark import run_soak

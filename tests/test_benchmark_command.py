@@ -21,6 +21,7 @@ def test_peak_memory_sees_an_allocation_in_a_fresh_process():
 def test_benchmark_writes_both_tables(tmp_path):
     assert main(["benchmark", "--sizes", "1", "3", "--steps", "2", "--filterpy-tracks", "2",
                  "--observer-vehicles", "10", "--observer-steps", "2", "--sweep-cells", "2",
+                 "--replay-tracks", "20", "--sumo-vehicles", "10", "--sumo-seconds", "2",
                  "--out", str(tmp_path)]) == 0
     bank = pd.read_csv(tmp_path / "bank_throughput.csv")
     assert list(bank["n_tracks"]) == [1, 3]
@@ -43,3 +44,10 @@ def test_benchmark_writes_both_tables(tmp_path):
     np.testing.assert_allclose(sweep["speedup"], sweep["seconds"].iloc[0] / sweep["seconds"],
                                rtol=1e-3)
     assert sweep["worker_peak_rss_mib"].iloc[1] > 50
+    replay = pd.read_csv(tmp_path / "replay_throughput.csv")
+    assert list(replay["case"]) == ["every table", "without tracks.csv"]
+    np.testing.assert_allclose(replay["vehicle_steps_per_s"],
+                               replay["vehicle_steps"] / replay["seconds"], rtol=1e-3)
+    assert (replay["vehicle_steps"] == 20 * 600).all()
+    sumo = pd.read_csv(tmp_path / "sumo_benchmark.csv")
+    assert set(sumo["vehicles"]) == {10} and (sumo.filter(like="real_time").to_numpy() > 0).all()

@@ -63,6 +63,13 @@ def test_replay_is_deterministic_for_a_seed_and_the_noise_moves_it(tmp_path):
     assert runs["a"] == runs["b"] and runs["a"] != runs["c"]
     roads = set(pd.read_csv(tmp_path / "a" / "tracks.csv")["road"])
     assert len(roads) == 2  # highD's two driving directions
+    # --no-tracks leaves out only tracks.csv: the rest is the same bytes
+    done = behavior_id("replay", HIGHD, "--noise", "0.05", "--seed", "3", "--no-tracks",
+                       "--out", tmp_path / "d", "--no-progress")
+    assert done.returncode == 0, done.stderr
+    assert not (tmp_path / "d" / "tracks.csv").exists()
+    for name in ("events.csv", "summary.csv"):
+        assert (tmp_path / "d" / name).read_bytes() == (tmp_path / "a" / name).read_bytes()
 
 
 def test_replay_of_real_lane_keeping_counts_false_alarms_over_its_straight_minutes(tmp_path):

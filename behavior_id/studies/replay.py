@@ -185,7 +185,7 @@ def replay_recording(recording: Recording, calibration: Calibration, noise: Nois
 
 def replay(recordings: Sequence[Recording], calibration: Calibration, out_dir: str | Path, *,
            noise_std: float = 0.0, seed: int = 0, source: str = "",
-           progress: bool = True) -> pd.DataFrame:
+           progress: bool = True, tracks: bool = True) -> pd.DataFrame:
     """Replay recordings, write the tables and figures, and return the summary.
 
     Args:
@@ -196,6 +196,7 @@ def replay(recordings: Sequence[Recording], calibration: Calibration, out_dir: s
         seed: Seed of the noise (``numpy.random.default_rng([seed, road index])``).
         source: What was replayed, for the summary's ``source`` column.
         progress: Show progress bars.
+        tracks: Write ``tracks.csv`` (per track and sample).
 
     Returns:
         The summary (one row per variant and maneuver).
@@ -206,20 +207,21 @@ def replay(recordings: Sequence[Recording], calibration: Calibration, out_dir: s
     label = f"white_{noise_std * 100:g}cm" if noise_std > 0 else "none"
     outputs = [replay_recording(r, calibration, noise, np.random.default_rng([seed, i]),
                                 progress) for i, r in enumerate(recordings)]
-    tracks, events, detections, alarms = (pd.concat(parts, ignore_index=True)
-                                          for parts in zip(*outputs, strict=True))
+    estimates, events, detections, alarms = (pd.concat(parts, ignore_index=True)
+                                             for parts in zip(*outputs, strict=True))
     keys = {"source": source or recordings[0].name, "noise": label}
     detections, alarms = detections.assign(**keys), alarms.assign(**keys)
     summary = summarize(detections, alarms, ("source", "noise", "variant"))
     out = Path(out_dir)
-    write_csv(tracks, out / "tracks.csv")
+    if tracks:
+        write_csv(estimates, out / "tracks.csv")
     write_csv(events, out / "events.csv")
     write_csv(summary, out / "summary.csv")
     write_text(markdown(summary.rename(columns={"source": "setting"})), out / "summary.md")
     from behavior_id.study_figures import plot_replay
 
-    plot_replay(out, tracks, events, detections.assign(setting=keys["source"]),
+    plot_replay(out, estimates, events, detections.assign(setting=keys["source"]),
                 calibration.bank.main_variant if calibration.bank.main_variant
-                in set(tracks["variant"]) else tracks["variant"].iloc[0],
+                in set(estimates["variant"]) else estimates["variant"].iloc[0],
                 f"replay of {keys['source']}, noise {label}")
     return summary
