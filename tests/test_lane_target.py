@@ -293,7 +293,7 @@ def test_origin_moves_only_once_settled_past_the_boundary():
     # within 0.2 m of the new centre, and not yet past the boundary
     y, vy = np.array([2.5, 3.85, 1.9]), np.array([0.8, 0.1, 0.8])
     weights = np.tile([0.01, 0.98, 0.01], (3, 1))
-    slots, log_w, moved = rule.update(*rule_inputs(y, vy, [0, 0, 0], weights))
+    slots, log_w, moved, _ = rule.update(*rule_inputs(y, vy, [0, 0, 0], weights))
     np.testing.assert_array_equal(moved, [False, True, False])
     np.testing.assert_array_equal(centres_of(rule, slots), [0.0, 4.0, 0.0])
     w = np.exp(log_w)
@@ -313,6 +313,60 @@ def test_a_vehicle_turning_back_before_settling_has_changed_lanes(vy, vy_var, mo
     assert rule.update(*inputs)[2][0] == moved
 
 
+def reversed_weights(keep, on, other, restart=1e-3):
+    """After a left lane change's reversal: (keep the new lane, left on, right back home)."""
+    w = np.array([on, 0.0, keep + other]) + restart
+    return w / w.sum()
+
+
+@pytest.mark.parametrize(("vy", "weights"), [
+    (-0.5, [0.1, 0.8, 0.1]),   # turned back beyond the noise
+    (0.3, [0.6, 0.3, 0.1]),    # still moving on, but the return to the old lane is likelier
+])
+def test_a_reversal_after_the_crossing_is_the_lane_change_back(vy, weights):
+    rule = LaneReference(uniform(), reversal=True)
+    inputs = rule_inputs(np.array([2.5]), np.array([vy]), [0.0], [weights], vy_var=0.01)
+    slots, log_w, moved, nearest = rule.update(*inputs)
+    assert moved[0]
+    np.testing.assert_array_equal(centres_of(rule, slots), [4.0])  # the new lane is the origin
+    np.testing.assert_array_equal(centres_of(rule, nearest), [4.0])
+    # the old lane's keeping becomes the change back (right), the move on the new lane's keeping
+    np.testing.assert_allclose(np.exp(log_w[0]), reversed_weights(*weights), rtol=1e-12)
+    # without the reversal rule the first is a settled lane change and the second goes on
+    plain = LaneReference(uniform()).update(*inputs)
+    assert plain[2][0] == (vy < 0)
+    if vy < 0:
+        np.testing.assert_allclose(np.exp(plain[1][0]), [1 - 2e-3, 1e-3, 1e-3], atol=1e-12)
+
+
+def test_a_turn_back_inside_the_crossing_back_step_is_a_reversal_too():
+    rule = LaneReference(uniform(), reversal=True)
+    weights = [[0.1, 0.8, 0.1]]
+    was_past = slots_at([4.0])  # the last step's estimate was past the boundary, in lane 4
+    # back in the old lane and moving home (3 std): the lane change back, as above
+    back = rule_inputs(np.array([1.7]), np.array([-0.3]), [0.0], weights, vy_var=0.01)
+    slots, log_w, moved, _ = rule.update(*back, previous=was_past)
+    assert moved[0]
+    np.testing.assert_array_equal(centres_of(rule, slots), [4.0])
+    np.testing.assert_allclose(np.exp(log_w[0]), reversed_weights(0.1, 0.8, 0.1), rtol=1e-12)
+    # not told where the track was, the rule cannot see it: straight driving in lane 0
+    assert not rule.update(*back)[2][0]
+    # back, but not yet moving home beyond the noise: no move, and the track still counts as
+    # back from lane 4 at the next step, until it is within a quarter lane of its centre
+    slow = rule_inputs(np.array([1.7]), np.array([-0.1]), [0.0], weights, vy_var=0.01)
+    slots, _, moved, nearest = rule.update(*slow, previous=was_past)
+    assert not moved[0]
+    np.testing.assert_array_equal(centres_of(rule, slots), [0.0])
+    np.testing.assert_array_equal(centres_of(rule, nearest), [4.0])
+    later = rule_inputs(np.array([1.5]), np.array([-0.4]), [0.0], weights, vy_var=0.01)
+    assert rule.update(*later, previous=nearest)[2][0]
+    home = rule_inputs(np.array([0.9]), np.array([-0.1]), [0.0], weights, vy_var=0.01)
+    np.testing.assert_array_equal(centres_of(rule, rule.update(*home, previous=nearest)[3]),
+                                  [0.0])
+    # a track that was in its own lane at the last step is not reversed by moving to its centre
+    assert not rule.update(*back, previous=slots_at([0.0]))[2][0]
+
+
 def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate():
     rng = np.random.default_rng(1)
     models = lane_target_models(WIDTH, 1.0, 1.5)
@@ -324,7 +378,7 @@ def test_apply_restarts_every_filter_of_a_moved_track_from_the_combined_estimate
     assert np.ptp(bank.model_x[0], axis=0).max() > 0
     combined, kept = bank.x.copy(), bank.model_x[1].copy()
     rule = LaneReference(uniform())
-    slots, _ = rule.apply(bank, slots_at([0.0, 0.0]))
+    slots, _, _ = rule.apply(bank, slots_at([0.0, 0.0]))
     np.testing.assert_array_equal(centres_of(rule, slots), [4.0, 0.0])
     np.testing.assert_array_equal(bank.starts, [[4.0] * 3, [0.0] * 3])
     np.testing.assert_allclose(bank.model_x[0], np.broadcast_to(combined[0], (3, 4)), atol=1e-14)

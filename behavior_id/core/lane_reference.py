@@ -96,8 +96,9 @@ class LaneReference:
         return np.column_stack([row, shift])
 
     def update(self, slots: np.ndarray, x: np.ndarray, P: np.ndarray, log_w: np.ndarray,
-               straight: int = 0, sides: tuple[int, ...] = (0, 1, -1)
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               straight: int = 0, sides: tuple[int, ...] = (0, 1, -1),
+               previous: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply the rule.
 
         A track whose estimate is past the boundary moves its origin to the new slot once it
@@ -108,7 +109,10 @@ class LaneReference:
         which steer to the old lane's centre, outweigh the lane change towards the new one)
         also moves, and its weights go with their targets: the return becomes the lane change
         back to the old lane, the move on becomes keeping the new one. Without ``reversal``
-        a turn back moves the origin as a settled track does.
+        a turn back moves the origin as a settled track does. A turn back can also come
+        with the crossing back, inside one step (the estimate is past the boundary at one
+        sample and back in the old lane, moving home, at the next): with ``reversal`` and the
+        previous step's nearest slots ``previous``, that is the same reversal.
 
         Args:
             slots: Origin slots per track ``(n, 2)`` (lane row, shift).
@@ -118,22 +122,26 @@ class LaneReference:
             straight: Column of the lane-keeping model that takes a finished lane change's
                 weight.
             sides: Each model's target side (:data:`SIDE`).
+            previous: The slots ``(n, 2)`` nearest to each track's estimate at the previous step
+                (the previous call's last output); ``None``: not known.
 
         Returns:
-            The new slots ``(n, 2)``, log-weights ``(n, M)``, and the mask ``(n,)`` of tracks
-            whose origin moved.
+            The new slots ``(n, 2)``, log-weights ``(n, M)``, the mask ``(n,)`` of tracks
+            whose origin moved, and the slots ``(n, 2)`` nearest to the estimates now.
         """
         row, shift = self.lane_map.nearest_slot(x[:, 0], x[:, 2])
+        nearest = np.column_stack([row, shift])
         past = (row != slots[:, 0]) | (shift != slots[:, 1])
         near = self.lane_map.slot_geometry(x[:, 0], row, shift)
         settled = np.abs(x[:, 2] - near.centre) <= self.settle_fraction * near.width
         # no longer moving towards the centre (along the lane), beyond the estimate's noise
         towards = np.sign(near.centre - x[:, 2]) * (x[:, 3] - near.slope * x[:, 1])
-        turned = towards < -self.noise_margin * np.sqrt(np.maximum(P[:, 3, 3], 0.0))
+        margin = self.noise_margin * np.sqrt(np.maximum(P[:, 3, 3], 0.0))
+        turned = towards < -margin
         new_log_w = np.array(log_w, dtype=np.float64)
         reversed_ = np.zeros(len(x), dtype=bool)
         side = np.asarray(sides)
-        if self.reversal and past.any():
+        if self.reversal and (past.any() or previous is not None):
             origin = self.lane_map.slot_geometry(x[:, 0], slots[:, 0], slots[:, 1])
             direction = np.where(near.centre > origin.centre, 1, -1)  # of the lane change
             w = np.exp(log_w)
@@ -141,6 +149,19 @@ class LaneReference:
             on = np.where(direction > 0, w[:, side == 1].sum(axis=1),
                           w[:, side == -1].sum(axis=1))
             reversed_ = past & ~settled & (turned | (back > on))
+            if previous is not None:  # back across the boundary in one step, moving home
+                before = np.asarray(previous, dtype=np.int64)
+                was_past = (before[:, 0] != slots[:, 0]) | (before[:, 1] != slots[:, 1])
+                home = np.sign(origin.centre - x[:, 2]) * (x[:, 3] - origin.slope * x[:, 1])
+                across = was_past & ~past & (home > margin)
+                if across.any():
+                    left = self.lane_map.slot_geometry(x[:, 0], before[:, 0], before[:, 1])
+                    direction = np.where(across, np.where(left.centre > origin.centre, 1, -1),
+                                         direction)
+                    row = np.where(across, before[:, 0], row)
+                    shift = np.where(across, before[:, 1], shift)
+                    reversed_ |= across
+                    past = past | across
         moved = past & (settled | turned | reversed_)
         new_slots = np.where(moved[:, None], np.column_stack([row, shift]), slots)
         handed = moved & ~reversed_
@@ -154,7 +175,13 @@ class LaneReference:
         if reversed_.any():
             new_log_w[reversed_] = self._reversed_weights(np.exp(log_w[reversed_]), side,
                                                           straight, direction[reversed_])
-        return new_slots, new_log_w, moved
+        if self.reversal and previous is not None:
+            # a track back from past the boundary, not yet moving home beyond its noise nor
+            # home, still counts as back from there: the turn may show a few steps later
+            home_zone = np.abs(x[:, 2] - origin.centre) <= 0.25 * origin.width
+            latched = was_past & ~past & ~home_zone
+            nearest = np.where(latched[:, None], before, nearest)
+        return new_slots, new_log_w, moved, nearest
 
     def _reversed_weights(self, w: np.ndarray, side: np.ndarray, straight: int,
                           direction: np.ndarray) -> np.ndarray:
@@ -206,7 +233,8 @@ class LaneReference:
         return out
 
     def apply(self, bank: MMAEBank, slots: np.ndarray, born: int | None = None,
-              bias: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+              bias: np.ndarray | None = None, previous: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply :meth:`update`, the restarts and the lane geometry to a bank in place.
 
         Args:
@@ -218,17 +246,20 @@ class LaneReference:
                 then.
             bias: The tracks' own offsets in their lanes ``(n,)`` [m] (:attr:`bias_time`);
                 ``None``: zero.
+            previous: The slots nearest to the tracks' estimates at the previous call (its
+                last output; a new track's: its origin); ``None``: not known.
 
         Returns:
-            The new origin slots ``(n, 2)`` and offsets ``(n,)``.
+            The new origin slots ``(n, 2)``, offsets ``(n,)`` and the slots ``(n, 2)`` nearest
+            to the estimates now (the next call's ``previous``).
         """
         bias = np.zeros(bank.n_tracks) if bias is None else np.asarray(bias, np.float64)
         if bank.n_tracks == 0:
-            return slots, bias
+            return slots, bias, np.asarray(slots, dtype=np.int64).reshape(0, 2)
         sides = model_sides(bank)
         straight = sides.index(0)
-        slots, log_w, moved = self.update(slots, bank.x, bank.P, bank.log_weights, straight,
-                                          sides)
+        slots, log_w, moved, nearest = self.update(slots, bank.x, bank.P, bank.log_weights,
+                                                   straight, sides, previous)
         if self.bias_time > 0:
             side = np.asarray(sides)
             origin = self.lane_map.slot_geometry(bank.x[:, 0], slots[:, 0], slots[:, 1])
@@ -246,7 +277,7 @@ class LaneReference:
             bank.set_log_weights(log_w)
         if self.dormant_weight > 0:
             bank.restart_models(bank.weights < self.dormant_weight)
-        return slots, bias
+        return slots, bias, nearest
 
 
 def model_sides(bank: MMAEBank) -> tuple[int, ...]:

@@ -58,6 +58,8 @@ class TrackedBank:
         self.slots = np.empty((0, 2), dtype=np.int64)
         #: Each track's own lateral offset in its lane [m] (:mod:`.lane_reference`; else 0).
         self.bias = np.empty(0)
+        #: The slot nearest to each track's estimate after its last step (:mod:`.lane_reference`).
+        self.near = np.empty((0, 2), dtype=np.int64)
 
     def update(self, ids: np.ndarray, z: np.ndarray, direction: np.ndarray | None = None
                ) -> None:
@@ -93,7 +95,7 @@ class TrackedBank:
             if not keep.all():
                 self.bank.keep_tracks(keep)
                 self.ids, self.slots, at = self.ids[keep], self.slots[keep], at[keep]
-                self.bias = self.bias[keep]
+                self.bias, self.near = self.bias[keep], self.near[keep]
             # new ids need a first measurement to be born; until then they are not tracked
             known = np.zeros(len(ids), dtype=bool)
             known[order[at]] = True
@@ -115,8 +117,9 @@ class TrackedBank:
             self.ids = np.concatenate([self.ids, ids[new]])
             self.slots = np.concatenate([self.slots, born])
             self.bias = np.concatenate([self.bias, np.zeros(len(born))])
+            self.near = np.concatenate([self.near, born])
         if isinstance(self.anchoring, LaneReference):
-            self.slots, self.bias = self.anchoring.apply(self.bank, self.slots, int(new.sum()),
-                                                         self.bias)
+            self.slots, self.bias, self.near = self.anchoring.apply(
+                self.bank, self.slots, int(new.sum()), self.bias, self.near)
         elif self.anchoring is not None:
             self.anchoring.apply(self.bank)
