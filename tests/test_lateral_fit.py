@@ -84,3 +84,28 @@ def test_the_curve_gain_is_recovered_where_the_lanes_bend_and_left_alone_where_n
         assert fit.stiffness == pytest.approx(0.5, rel=0.15)
     straight = fit_lateral(segments, 0.1, inputs=[np.zeros(n) for n in lengths])
     assert straight.curve_gain == 1.0
+
+
+def test_bounds_keep_a_ramp_lane_change_a_steer_towards_the_new_lane():
+    """SUMO LC2013's lane change: constant lateral speed 0.7 m/s over 5 s, no pull to the
+    centre. Unbounded, the fit reads it as almost no stiffness; the lane-change bounds keep
+    the model one that turns towards the new lane within a lane change's time."""
+    from behavior_id.studies.lateral_calibration import CHANGE_BOUNDS
+
+    rng = np.random.default_rng(3)
+    dt, width, duration = 0.1, 3.5, 5.0
+    t = np.arange(0.0, duration + dt / 2, dt)
+    segments = [-width + width * t / duration + rng.normal(0.0, 0.02, t.size)
+                for _ in range(40)]
+    free = fit_lateral(segments, dt)
+    bounded = fit_lateral(segments, dt, bounds=CHANGE_BOUNDS)
+    assert free.stiffness < CHANGE_BOUNDS["stiffness"][0]  # what the bounds are for
+    assert bounded.stiffness >= CHANGE_BOUNDS["stiffness"][0] * (1 - 1e-9)
+    assert bounded.damping >= CHANGE_BOUNDS["damping"][0] * (1 - 1e-9)
+    assert bounded.log_likelihood <= free.log_likelihood + 1e-6
+
+
+def test_unknown_bounds_are_rejected():
+    segments = [np.zeros(50)]
+    with pytest.raises(ValueError, match=r"bounds name unknown parameters \['gain'\]"):
+        fit_lateral(segments, 0.1, bounds={"gain": (0.0, 1.0)})

@@ -149,7 +149,8 @@ def _pack(segments: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 def fit_lateral(segments: list[np.ndarray], dt: float, *, r: float | None = None,
                 start: tuple[float, float, float] = (0.3, 1.0, 0.01),
-                inputs: list[np.ndarray] | None = None) -> LateralFit:
+                inputs: list[np.ndarray] | None = None,
+                bounds: dict[str, tuple[float, float]] | None = None) -> LateralFit:
     """Maximum-likelihood ``k_y``, ``k_v``, ``q`` (and ``r``, ``alpha``) of segments of offsets.
 
     Args:
@@ -161,6 +162,8 @@ def fit_lateral(segments: list[np.ndarray], dt: float, *, r: float | None = None
         start: Starting ``(k_y, k_v, q)``.
         inputs: The lane's lateral acceleration ``u`` per sample [m/s^2], like ``segments``;
             the curve gain is fitted when it excites the model (:data:`MIN_CURVE_INPUT`).
+        bounds: Bounds ``(low, high)`` by name (``stiffness``, ``damping``, ``q``, ``r``)
+            that replace :data:`BOUNDS`' for this fit.
 
     Returns:
         The fit.
@@ -186,10 +189,17 @@ def fit_lateral(segments: list[np.ndarray], dt: float, *, r: float | None = None
             u = None  # straight lanes: nothing to fit the curve gain on
     names = ["stiffness", "damping", "q"] + ([] if r is not None else ["r"])
     theta0 = np.log([*start] + ([] if r is not None else [1e-4]))
-    bounds = [tuple(np.log(BOUNDS[name])) for name in names]
+    limits = {**BOUNDS, **(bounds or {})}
+    unknown = set(limits) - set(BOUNDS)
+    if unknown:
+        raise ValueError(f"bounds name unknown parameters {sorted(unknown)}; known: "
+                         f"{sorted(BOUNDS)}")
+    box = [tuple(np.log(limits[name])) for name in names]
+    # the start inside the box (L-BFGS-B would clip it anyway, but say so)
+    theta0 = np.clip(theta0, [b[0] for b in box], [b[1] for b in box])
     if u is not None:  # beta = alpha - 1, not in log space
         theta0 = np.append(theta0, 0.0)
-        bounds.append((CURVE_GAIN_BOUNDS[0] - 1.0, CURVE_GAIN_BOUNDS[1] - 1.0))
+        box.append((CURVE_GAIN_BOUNDS[0] - 1.0, CURVE_GAIN_BOUNDS[1] - 1.0))
 
     def unpack(theta: np.ndarray) -> tuple[float, float, float, float, float]:
         values = np.exp(theta[:len(names)])
@@ -201,7 +211,7 @@ def fit_lateral(segments: list[np.ndarray], dt: float, *, r: float | None = None
         ll, n = lateral_log_likelihood(z, starts, dt, k_y, k_v, q, r_, u, beta)
         return -ll / max(n, 1)
 
-    result = minimize(objective, theta0, method="L-BFGS-B", bounds=bounds,
+    result = minimize(objective, theta0, method="L-BFGS-B", bounds=box,
                       options={"maxiter": 500, "ftol": 1e-12, "gtol": 1e-9})
     k_y, k_v, q, r_fit, beta = unpack(result.x)
     ll, n = lateral_log_likelihood(z, starts, dt, k_y, k_v, q, r_fit, u, beta)

@@ -37,6 +37,12 @@ MIN_KEEPING_SAMPLES = 200
 #: The smallest process noise a calibration gives a model [m^2/s^3]: a simulator's
 #: deterministic controller fits to none, which would leave the filter no room at all.
 NOISE_FLOOR = 1e-6
+#: Bounds of the lane-change fit. A lane change is a steer of a few seconds, so its natural
+#: period stays under 30 s (``k_y >= (2 pi / 30 s)^2``) and its lateral speed decays within
+#: 10 s (``k_v >= 0.1 /s``). Without them a simulator's ramp-shaped lane change (SUMO's
+#: LC2013: constant lateral speed, no pull to the centre) fits to ``k_y`` near 1e-3, a model
+#: that never turns towards the new lane and so identifies almost nothing before the crossing.
+CHANGE_BOUNDS = {"stiffness": ((2 * np.pi / 30.0) ** 2, 1e3), "damping": (0.1, 1e3)}
 
 
 def segments_of(track: np.ndarray, step: np.ndarray, s: np.ndarray, d: np.ndarray,
@@ -80,7 +86,7 @@ def fit_segments(parts: Sequence[LateralSegments], dt: float
                        keep_time_constant_s=keep.time_constant,
                        keep_measurement_std_m=float(np.sqrt(keep.r)))
     if len(changing) >= MIN_LANE_CHANGES:
-        change = fit_lateral(changing, dt)
+        change = fit_lateral(changing, dt, bounds=CHANGE_BOUNDS)
         values.update(stiffness=change.stiffness, damping=change.damping,
                       change_noise=max(change.q, NOISE_FLOOR))
         reading.update(change_time_constant_s=change.time_constant,

@@ -6,6 +6,7 @@ See :func:`run` for what it writes.
 from __future__ import annotations
 
 import dataclasses
+from contextlib import closing
 from pathlib import Path
 
 import pandas as pd
@@ -52,33 +53,36 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
     event_tables, alarm_rows, confusion_rows, track_tables = [], [], [], []
     risk_tables, map_tables = [], []
     for setting in scenario.lane_change:
-        for (seed, rows, _, lanes), k, risk, estimates in identified(  # risk None: SUMO, no ego
-                scenario, setting, n_seeds, shape[setting.name], workers, progress):
-            lane_width = lanes.typical_width
-            events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
-            label = {"scenario": scenario.scenario, "setting": setting.name,
-                     "noise": scenario.noise[k].name}
-            if risk is not None:
-                risk_tables.append(risk.events().assign(**label, seed=seed))
-                if seed < scenario.tracks_seeds and k == 0:
-                    map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
-            positions = position_truth(rows["vehicle"].to_numpy(), rows["step"].to_numpy(),
-                                       rows["x"].to_numpy(), rows["y"].to_numpy(), lanes,
-                                       scenario.dt, scenario.position_rule)
-            for variant, est in estimates.items():
-                scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
-                tags = {**label, "variant": variant, "seed": seed}
-                event_tables.append(scored.assign(**tags, truth="intent"))
-                alarm_rows.append({**tags, **fa, "truth": "intent"})
-                seen, fa_seen, _, _ = evaluate_positions(scenario, positions, est, rows)
-                event_tables.append(seen.assign(**tags, truth="positions"))
-                alarm_rows.append({**tags, **fa_seen, "truth": "positions"})
-                for i, name in enumerate(LABELS):
-                    confusion_rows.append({**tags, "true": name,
-                                           **{f"pred_{p}": int(counts[i, j])
-                                              for j, p in enumerate(LABELS)}})
-                if variant == scenario.bank.main_variant and seed < scenario.tracks_seeds:
-                    track_tables.append(_track_rows(est, truth, scenario.dt, tags))
+        # closed on any exit, so its bar ends its line and its workers stop before an
+        # interrupt reaches the command line's one-line message
+        with closing(identified(scenario, setting, n_seeds, shape[setting.name], workers,
+                                progress)) as cells:
+            for (seed, rows, _, lanes), k, risk, estimates in cells:  # risk None: SUMO, no ego
+                lane_width = lanes.typical_width
+                events = events_of(rows, lane_width, round(scenario.warmup * scenario.frequency))
+                label = {"scenario": scenario.scenario, "setting": setting.name,
+                         "noise": scenario.noise[k].name}
+                if risk is not None:
+                    risk_tables.append(risk.events().assign(**label, seed=seed))
+                    if seed < scenario.tracks_seeds and k == 0:
+                        map_tables.append(pd.DataFrame(risk.risk_map).assign(**label, seed=seed))
+                positions = position_truth(rows["vehicle"].to_numpy(), rows["step"].to_numpy(),
+                                           rows["x"].to_numpy(), rows["y"].to_numpy(), lanes,
+                                           scenario.dt, scenario.position_rule)
+                for variant, est in estimates.items():
+                    scored, fa, counts, truth = evaluate(scenario, events, est, rows, lane_width)
+                    tags = {**label, "variant": variant, "seed": seed}
+                    event_tables.append(scored.assign(**tags, truth="intent"))
+                    alarm_rows.append({**tags, **fa, "truth": "intent"})
+                    seen, fa_seen, _, _ = evaluate_positions(scenario, positions, est, rows)
+                    event_tables.append(seen.assign(**tags, truth="positions"))
+                    alarm_rows.append({**tags, **fa_seen, "truth": "positions"})
+                    for i, name in enumerate(LABELS):
+                        confusion_rows.append({**tags, "true": name,
+                                               **{f"pred_{p}": int(counts[i, j])
+                                                  for j, p in enumerate(LABELS)}})
+                    if variant == scenario.bank.main_variant and seed < scenario.tracks_seeds:
+                        track_tables.append(_track_rows(est, truth, scenario.dt, tags))
     events = pd.concat(event_tables, ignore_index=True) if event_tables else pd.DataFrame()
     front = ["scenario", "setting", "noise", "truth", "variant", "seed"]
     events = events[front + [c for c in events.columns if c not in front]]
