@@ -13,6 +13,7 @@ objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -199,6 +200,8 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
                      "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
                      "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps)})
-    table = pd.DataFrame(rows)
+    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
     return table

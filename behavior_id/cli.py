@@ -29,10 +29,18 @@ INTERRUPTED = 130
 
 
 def _studies() -> dict:
-    from behavior_id.studies import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2, sweep
+    from behavior_id.studies import (
+        asymmetry,
+        cross_source,
+        mmae_vs_imm,
+        paper_stage1,
+        paper_stage2,
+        sweep,
+    )
 
     return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
-            "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm, "sweep": sweep}
+            "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm, "sweep": sweep,
+            "cross_source": cross_source}
 
 
 def _load(path: str | Path) -> tuple[object, object]:
@@ -512,6 +520,12 @@ def parser() -> argparse.ArgumentParser:
     soak.add_argument("--out", default="results/benchmarks",
                       help="output folder of the soak table")
     soak.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
+    docs = sub.add_parser("docs", help="rewrite the generated parts of README.md and docs/ "
+                                       "(result tables, CLI and configuration references) "
+                                       "from results/ and the code")
+    docs.add_argument("--check", action="store_true",
+                      help="only compare: exit 1 and name the files that differ")
+    docs.add_argument("--root", default=".", help="the repository root")
     return p
 
 
@@ -660,6 +674,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
             print(table.to_string(index=False))
+        elif args.command == "docs":
+            from behavior_id.reporting.docs_generation import DocsError, generate
+
+            root = Path(args.root)
+            if not (root / "README.md").is_file():
+                raise ConfigError(f"{root}: holds no README.md (give --root the repository "
+                                  "root)")
+            try:
+                changed = generate(root, parser, check=args.check)
+            except DocsError as error:
+                raise ConfigError(str(error)) from None
+            names = ", ".join(str(p.relative_to(root)) for p in changed)
+            if args.check and changed:
+                print(f"behavior-id: generated docs differ from results/ and the code: {names};"
+                      " run behavior-id docs", file=sys.stderr)
+                return 1
+            print(f"{'rewrote' if changed else 'up to date'}{': ' + names if changed else ''}")
         elif args.command == "soak":
             from behavior_id.soak_benchmark import run_soak
 

@@ -8,6 +8,7 @@ own step is the reference, so the overheads are ratios measured side by side.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -80,6 +81,8 @@ def run_observer_benchmark(vehicles: Sequence[int], steps: int, out_dir: str | P
                         for name in envs}})
         for env in envs.values():
             env.close()
-    table = pd.DataFrame(rows)
+    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "observer_overhead.csv")
     return table

@@ -7,6 +7,7 @@ two worker processes, in the same run, each into a fresh store so nothing is reu
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -62,6 +63,8 @@ def run_sweep_benchmark(n: int, out_dir: str | Path) -> pd.DataFrame:
              **dict(zip(("peak_rss_mib", "worker_peak_rss_mib"),
                         peak_rss_mib(time_sweep, n, workers, children=True), strict=True))}
             for workers, t in seconds.items()]
-    table = pd.DataFrame(rows)
+    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "sweep_speedup.csv")
     return table

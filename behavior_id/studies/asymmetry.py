@@ -53,7 +53,12 @@ class AsymmetryStudy:
         draws: ``common`` and/or ``mirrored``.
         dts: Sampling times [s].
         description: Free text.
-        duration, lane_width, length, x0, seeds, threshold: As in stage 1.
+        duration: Run length [s] (as in stage 1).
+        lane_width: Lane width [m].
+        length: The lane change's length L [m].
+        x0: Initial true state ``(x, vx, y, vy)`` [m, m/s].
+        seeds: Runs per cell.
+        threshold: Detection threshold.
     """
 
     study: str

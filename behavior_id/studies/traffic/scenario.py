@@ -272,7 +272,15 @@ class ExpectedRisk:
 
 @dataclass(frozen=True)
 class NoiseLevel:
-    """A named measurement-noise level (see :class:`NoiseModel`)."""
+    """A named measurement-noise level (see :class:`NoiseModel`).
+
+    Attributes:
+        name: The level's name in the result tables, e.g. ``white_5cm``.
+        white_std: Standard deviation of white position noise per axis [m].
+        brownian_std: Standard deviation per square root of a second of a per-vehicle random
+            walk added to the positions [m/sqrt(s)].
+        dropout: Probability that a measurement is missing (reported as NaN).
+    """
 
     name: str
     white_std: float = 0.05
