@@ -6,11 +6,15 @@ replay itself. :func:`csv_bytes` writes the same text in one compiled pass.
 
 Floats follow C's ``%.10g``: ten significant digits, trailing zeros and a trailing point
 dropped, fixed notation for decimal exponents from -4 to 9 and ``d.ddde+XX`` otherwise; NaN
-is an empty field, infinities ``inf`` and ``-inf``. The ten digits are the scaled value
-``|v| 10^(9 - X)`` rounded half to even in binary floating point, so a value within about one
-part in 10^16 of a rounding tie may differ from the C library's correctly rounded last digit
-(none did in the tests' million random values). Integer columns are written as integers and
-text columns (few distinct values, as a table's labels are) as they are.
+is an empty field (pandas writes "" in a one-column table), infinities ``inf`` and ``-inf``.
+The ten digits are the scaled value
+``|v| 10^(9 - X)`` rounded in binary floating point, which can miss C's correctly rounded last
+digit where that value lies within rounding error of a tie (``1.4470466085e-07`` came out as
+``...608e-07``). :func:`settled_ties` therefore first replaces each value whose scaled
+fraction lies within :data:`TIE_MARGIN` of one half by the double nearest to its correctly
+rounded ``%.10g`` text (Python's, exact), which the compiled pass then writes unchanged;
+there are few such values, so the Python calls cost nothing measurable. Integer columns are
+written as integers and text columns (few distinct values, as a table's labels are) as they are.
 """
 
 from __future__ import annotations
@@ -23,6 +27,35 @@ from numba import njit
 
 #: 10^k for k = 0 .. 308, the scale factors of the ten digits.
 _POWERS = np.array([10.0 ** k for k in range(309)])
+#: How close to a rounding tie [in units of the tenth digit] a scaled value must come for its
+#: digits to be taken from Python's correctly rounded ``%.10g``: the scaling's rounding error
+#: is below 1e-5 of a unit for every double (10^10 times a few ulps).
+TIE_MARGIN = 1e-4
+
+
+def settled_ties(values: np.ndarray) -> np.ndarray:
+    """``values`` with every near-tie replaced by the double of its correct ``%.10g`` text.
+
+    A value ``v`` whose ten-digit scaled form ``|v| 10^(9 - X)`` has a fractional part within
+    :data:`TIE_MARGIN` of 0.5 becomes ``float("%.10g" % v)``: the same ten digits as C prints,
+    now far from a tie, so the compiled rounding writes exactly those. Other values, NaN and
+    infinities are returned as they are (the array is copied only if one changes).
+    """
+    finite = np.isfinite(values) & (values != 0.0)
+    if not finite.any():
+        return values
+    magnitude = np.abs(values[finite])
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        exponent = np.floor(np.log10(magnitude))
+        # subnormals scale to inf here (and give NaN below): they are never near a tie
+        scaled = magnitude * np.power(10.0, 9.0 - exponent)
+        near = np.abs(scaled - np.floor(scaled) - 0.5) < TIE_MARGIN
+    if not near.any():
+        return values
+    out = values.copy()
+    where = np.flatnonzero(finite)[near]
+    out[where] = [float(f"{v:.10g}") for v in values[where]]
+    return out
 
 
 @njit(cache=True)
@@ -168,7 +201,7 @@ def csv_bytes(frame: pd.DataFrame) -> bytes:
         elif pd.api.types.is_float_dtype(column):
             kinds.append(0)
             index.append(len(floats))
-            floats.append(column.to_numpy(dtype=np.float64))
+            floats.append(settled_ties(column.to_numpy(dtype=np.float64)))
         elif pd.api.types.is_integer_dtype(column):
             kinds.append(1)
             index.append(len(ints))
