@@ -22,7 +22,6 @@ import numpy as np
 import pandas as pd
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
-from behavior_id.atomic_io import write_csv
 from behavior_id.core.bank_recipes import maneuver_models
 from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.kalman import predict_kernel, update_kernel
@@ -30,7 +29,8 @@ from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.core.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.motion_model import N_PARAMS, MotionModel
-from behavior_id.peak_memory import baseline_mib, peak_rss_mib
+from behavior_id.runtime.atomic_io import write_csv
+from behavior_id.runtime.peak_memory import baseline_mib, peak_rss_mib
 
 DT = 0.1
 MODELS: list[MotionModel] = maneuver_models(3.7, 150.0)
@@ -181,7 +181,7 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
     Returns:
         One row per size with both rates, their ratio, the bank's phase shares and the peak
         resident memory of each implementation, each in a fresh process
-        (:mod:`behavior_id.peak_memory`; ``baseline_rss_mib`` is such a process that only
+        (:mod:`behavior_id.runtime.peak_memory`; ``baseline_rss_mib`` is such a process that only
         imports this module).
     """
     rows = []

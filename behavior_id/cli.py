@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from behavior_id.config_loading import ConfigError, load_toml
+from behavior_id.config.loading import ConfigError, load_toml
 from behavior_id.summary_table import markdown
 
 DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "experiments/paper_stage2.toml",
@@ -103,7 +103,7 @@ def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, nois
                 seed: int, calibration: Path | None, out: Path, progress: bool,
                 tracks: bool = True):
     """Read recordings (and a calibration), then replay them into ``out``; see ``replay``."""
-    from behavior_id.studies import calibration_file
+    from behavior_id.config import calibration_file
     from behavior_id.studies.replay import replay
 
     settings = (calibration_file.load(calibration) if calibration is not None
@@ -117,7 +117,7 @@ def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, nois
 def calibrate_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | None,
                          base: Path | None, out: Path):
     """Calibrate the lane-target models on recordings and write the calibration file."""
-    from behavior_id.studies import calibration_file
+    from behavior_id.config import calibration_file
     from behavior_id.studies.lateral_calibration import calibration_of
 
     settings = calibration_file.load(base) if base is not None else None
@@ -141,8 +141,8 @@ def _with_calibration(module: object, study: object, path: Path, calibration: Pa
     """
     import dataclasses
 
+    from behavior_id.config import calibration_file
     from behavior_id.core.maneuver_bank import SHAPE_FIELDS
-    from behavior_id.studies import calibration_file
 
     if not module.__name__.endswith(".traffic"):
         raise ConfigError(f"{path}: --calibration goes with a scenario file")
@@ -531,7 +531,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _interrupted(error: KeyboardInterrupt, command: str, running: str | None) -> str:
     """The line that says what Ctrl-C kept and how to go on."""
-    from behavior_id.cell_pool import CellsInterrupted
+    from behavior_id.runtime.cell_pool import CellsInterrupted
 
     if isinstance(error, CellsInterrupted):
         return (f"interrupted: kept {error.kept} of {error.total} cells in {error.store}/; "
@@ -593,7 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       scheduler=args.scheduler, progress=not args.no_progress)
             print(f"wrote {out}/")
         elif args.command == "calibrate":
-            from behavior_id.atomic_io import write_csv
+            from behavior_id.runtime.atomic_io import write_csv
             from behavior_id.studies import traffic
 
             first = args.file[0]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv
+from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.sumo_benchmark import cpu_model
 
 #: The lanes of the synthetic road.

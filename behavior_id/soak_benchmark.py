@@ -5,7 +5,8 @@ ego drives itself with IDM/MOBIL, the observer runs its banks and the risk of ev
 every simulated second vehicles far from the ego are towed away and new ones spawned just
 outside the sensor's range, so tracks are born and dropped all the time. Every simulated
 minute the process's resident memory (current and peak,
-:func:`behavior_id.peak_memory.resident_mib`) is written with the counts of what the observer
+:func:`behavior_id.runtime.peak_memory.resident_mib`)
+is written with the counts of what the observer
 keeps per vehicle.
 """
 
@@ -18,8 +19,8 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv
-from behavior_id.peak_memory import resident_mib
+from behavior_id.runtime.atomic_io import write_csv
+from behavior_id.runtime.peak_memory import resident_mib
 
 #: Simulation and observation frequency [Hz].
 FREQUENCY = 10

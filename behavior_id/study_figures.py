@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_with
+from behavior_id.runtime.atomic_io import write_with
 
 COLORS = {"straight": "tab:blue", "left": "tab:green", "right": "tab:red"}
 

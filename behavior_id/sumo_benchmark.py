@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv
+from behavior_id.runtime.atomic_io import write_csv
 
 #: Simulated seconds before the timing starts.
 WARMUP_S = 30.0
@@ -68,10 +68,10 @@ def _one(vehicles: int, model: str, seconds: float, seed: int) -> dict:
     import traci.constants as tc
 
     from behavior_id.adapters.sumo_traffic import VehicleReader, running
+    from behavior_id.config.scenario import LaneChangeSetting, SumoRoad
     from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
     from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
     from behavior_id.core.traffic_identifier import TrafficIdentifier
-    from behavior_id.studies.traffic.scenario import LaneChangeSetting, SumoRoad
 
     length = road_length(vehicles)
     road = SumoRoad(points=((0.0, 0.0), (length, 0.0)), lanes=LANES, lane_width=LANE_WIDTH,

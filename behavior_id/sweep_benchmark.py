@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv
-from behavior_id.cell_pool import run_cells
-from behavior_id.config_loading import ConfigError
-from behavior_id.peak_memory import peak_rss_mib
+from behavior_id.config.loading import ConfigError
+from behavior_id.runtime.atomic_io import write_csv
+from behavior_id.runtime.cell_pool import run_cells
+from behavior_id.runtime.peak_memory import peak_rss_mib
 
 SCENARIO = Path("scenarios/cut_in_avoidable.toml")
 #: Episode length of the timed cells [s].

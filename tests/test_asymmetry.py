@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from behavior_id.config_loading import load_toml
+from behavior_id.config.loading import load_toml
 from behavior_id.core.lane_change import SinusoidalLaneChange
 from behavior_id.studies import asymmetry
 

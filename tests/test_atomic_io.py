@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from behavior_id.atomic_io import write_csv, write_with
+from behavior_id.runtime.atomic_io import write_csv, write_with
 
 
 def test_failed_write_keeps_previous_file(tmp_path):

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.cli import main
-from behavior_id.peak_memory import baseline_mib, peak_rss_mib
+from behavior_id.runtime.peak_memory import baseline_mib, peak_rss_mib
 
 
 def hold(mib: int) -> None:

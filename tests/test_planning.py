@@ -13,7 +13,7 @@ from PIL import Image
 from scipy import stats
 
 from behavior_id.cli import main
-from behavior_id.config_loading import ConfigError, load_toml
+from behavior_id.config.loading import ConfigError, load_toml
 from behavior_id.studies import episode_video, planning, traffic
 
 ROOT = Path(__file__).resolve().parents[1]

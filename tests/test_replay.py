@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from behavior_id.config.calibration_file import Calibration
 from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.recording import Recording
-from behavior_id.studies.calibration_file import Calibration
 from behavior_id.studies.replay import full_grid, replay
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -149,7 +149,7 @@ def test_calibrate_on_recordings_writes_a_calibration_that_replay_reads(tmp_path
     done = behavior_id("calibrate", DATA / "ngsim_i80" / "i80_dev_A.csv.gz", "--lanes",
                        I80_LANES, "--out", path)
     assert done.returncode == 0, done.stderr
-    from behavior_id.studies import calibration_file
+    from behavior_id.config import calibration_file
 
     calibration = calibration_file.load(path)
     # real lane keeping: a wander of a few tenths of a metre, a loose lane-keeping model
@@ -164,8 +164,8 @@ def test_calibrate_on_recordings_writes_a_calibration_that_replay_reads(tmp_path
 
 
 def test_the_built_in_lateral_models_are_the_shipped_ngsim_calibration():
+    from behavior_id.config import calibration_file
     from behavior_id.core.maneuver_bank import SHAPE_FIELDS
-    from behavior_id.studies import calibration_file
 
     shipped = calibration_file.load(Path(__file__).resolve().parents[1] / "results"
                                     / "calibration" / "ngsim_dev_A.toml")

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from behavior_id.config_loading import load_toml
+from behavior_id.config.loading import load_toml
 from behavior_id.studies import traffic
 
 SCENARIOS = Path(__file__).parent.parent / "scenarios"

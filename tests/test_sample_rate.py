@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from behavior_id.config.calibration_file import Calibration
 from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.recording import Recording, check
-from behavior_id.studies.calibration_file import Calibration
 from behavior_id.studies.replay import replay
 
 WIDTH = 3.6

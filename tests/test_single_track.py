@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 from vehiclemodels.init_ks import init_ks
 from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks
 
-from behavior_id.config_loading import load_toml
+from behavior_id.config.loading import load_toml
 from behavior_id.core import single_track
 from behavior_id.studies import paper_stage1, paper_stage2
 

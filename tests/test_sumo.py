@@ -12,16 +12,16 @@ import traci.constants as tc
 from behavior_id.adapters.sumo_intent import LaneChangeIntent
 from behavior_id.adapters.sumo_network import EDGE_LENGTH, build_network
 from behavior_id.adapters.sumo_traffic import RECORD_FIELDS, record_episode, running
-from behavior_id.config_loading import ConfigError, load_toml
-from behavior_id.core.lane_change_events import lane_change_events
-from behavior_id.core.reference_path import ReferencePath
-from behavior_id.studies.traffic.scenario import (
+from behavior_id.config.loading import ConfigError, load_toml
+from behavior_id.config.scenario import (
     LaneChangeSetting,
     NoiseLevel,
     Scenario,
     SumoRoad,
     load,
 )
+from behavior_id.core.lane_change_events import lane_change_events
+from behavior_id.core.reference_path import ReferencePath
 from behavior_id.sumo_benchmark import run_sumo_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]

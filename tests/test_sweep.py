@@ -19,10 +19,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from behavior_id import cell_pool
-from behavior_id.cell_pool import run_cells
 from behavior_id.cli import main
-from behavior_id.config_loading import ConfigError, load_toml
+from behavior_id.config.loading import ConfigError, load_toml
+from behavior_id.runtime import cell_pool
+from behavior_id.runtime.cell_pool import run_cells
 from behavior_id.studies import planning, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +31,7 @@ ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
 #: The cell keys hash the package's sources, which others may edit while a test runs: a test
 #: that stops a sweep and resumes it freezes the hash in both processes.
 FROZEN = "code version frozen for the test"
-FROZEN_CLI = ("import sys; import behavior_id.cell_pool as pool; "
+FROZEN_CLI = ("import sys; import behavior_id.runtime.cell_pool as pool; "
               f"pool.code_version = lambda: {FROZEN!r}; "
               "from behavior_id.cli import main; sys.exit(main(sys.argv[1:]))")
 
@@ -223,7 +223,7 @@ def test_ctrl_c_stops_the_workers_keeps_every_finished_cell_and_says_how_to_resu
 
 BLOCKING = """
 import sys, time
-from behavior_id.cell_pool import run_cells
+from behavior_id.runtime.cell_pool import run_cells
 
 def cell(i):
     if i >= 2:

@@ -13,7 +13,7 @@ from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS, M
 from behavior_id.adapters.traffic_recording import make_env, record_episode
 from behavior_id.adapters.vehicle_classes import lane_change_vehicle
 from behavior_id.cli import main
-from behavior_id.config_loading import load_toml
+from behavior_id.config.loading import load_toml
 from behavior_id.core.maneuver_bank import VARIANTS
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings

@@ -50,7 +50,7 @@ from behavior_id.adapters.frame_overlay import MANEUVER_COLORS, RING_COLORS, ann
 from behavior_id.adapters.highway_observer import ManeuverObserver
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 from behavior_id.adapters.traffic_recording import make_env
-from behavior_id.config_loading import build
+from behavior_id.config.loading import build
 from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
 from behavior_id.core.pair_risk import RiskSettings

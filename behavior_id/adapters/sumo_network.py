@@ -50,7 +50,7 @@ from behavior_id.core.lane_map import Lane, LaneMap
 from behavior_id.core.reference_path import ReferencePath
 
 if TYPE_CHECKING:  # the adapters take the scenario's types without importing the studies
-    from behavior_id.studies.traffic.scenario import SumoRoad
+    from behavior_id.config.scenario import SumoRoad
 
 #: Longest edge of the chain [m] (see the module docstring).
 EDGE_LENGTH = 500.0

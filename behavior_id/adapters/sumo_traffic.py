@@ -52,7 +52,7 @@ from behavior_id.adapters.sumo_network import SumoNetwork, build_network
 from behavior_id.core.lane_map import LaneMap
 
 if TYPE_CHECKING:  # the adapters take the scenario's types without importing the studies
-    from behavior_id.studies.traffic.scenario import LaneChangeSetting, Scenario, SumoRoad
+    from behavior_id.config.scenario import LaneChangeSetting, Scenario, SumoRoad
 
 #: The fields :func:`record_episode` returns, in order.
 RECORD_FIELDS = ("step", "vehicle", "x", "y", "world_x", "world_y", "direction", "lane",

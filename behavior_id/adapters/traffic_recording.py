@@ -30,6 +30,8 @@ from behavior_id.adapters.highway_lanes import (
     world_iso,
 )
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
+from behavior_id.adapters.vehicle_classes import lane_change_vehicle
+from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.lane_map import LaneMap
 
 TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed", "crashed")
@@ -135,6 +137,13 @@ def ego_row(env: Any, lanes: LaneMap, ids: VehicleIds) -> tuple[float, ...]:
     x, y = lanes.to_road(world_iso(ego.position)[None])[0]
     return (ids.of(ego), float(x), float(y), *ego_velocity(lanes, ego),
             *lane_truth(env.road.network, ego), float(ego.speed), float(ego.crashed))
+
+
+def env_settings(scenario: Scenario, setting: LaneChangeSetting) -> dict[str, Any]:
+    """The testbed's highway-env settings for one lane-change setting (besides env_config)."""
+    return {"simulation_frequency": scenario.frequency,
+            "policy_frequency": scenario.frequency, "duration": scenario.duration,
+            "other_vehicles_type": lane_change_vehicle(setting.tau_lateral, setting.tau_heading)}
 
 
 def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | None = None,

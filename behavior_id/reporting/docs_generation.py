@@ -26,7 +26,7 @@ Directives:
   the fitted bank values and their physical reading.
 * ``cli``: the command line reference, from the argparse parsers.
 * ``configuration``: the configuration reference, from the frozen dataclasses that the TOML
-  files and keyword arguments are loaded into (:mod:`behavior_id.config_loading`).
+  files and keyword arguments are loaded into (:mod:`behavior_id.config.loading`).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ NONE = "\u2013"
 #: The files whose keys the configuration reference lists: (title, dataclass, where it is used).
 CONFIGURATION_ROOTS = (
     ("Traffic scenario files (`scenarios/*.toml`)",
-     "behavior_id.studies.traffic.scenario:Scenario", "behavior-id run / calibrate / plan"),
+     "behavior_id.config.scenario:Scenario", "behavior-id run / calibrate / plan"),
     ("Paper stage 1 (`experiments/paper_stage1.toml`)",
      "behavior_id.studies.paper_stage1:Stage1Study", "behavior-id run"),
     ("Paper stage 2 (`experiments/paper_stage2.toml`)",
@@ -59,7 +59,7 @@ CONFIGURATION_ROOTS = (
     ("Sweeps (`study = \"sweep\"`)", "behavior_id.studies.sweep:SweepStudy",
      "behavior-id sweep"),
     ("Calibration files (`results/calibration/*.toml`)",
-     "behavior_id.studies.calibration_file:Calibration",
+     "behavior_id.config.calibration_file:Calibration",
      "behavior-id calibrate writes them; run / replay --calibration read them"),
     ("The gym environment's `risk=` keyword", "behavior_id.core.pair_risk:RiskSettings",
      "gym.make(\"behavior_id/highway-v0\", risk={...})"),
@@ -360,7 +360,7 @@ def generate(root: Path, parser: Callable[[], argparse.ArgumentParser], check: b
     Returns:
         The files that changed (or would change).
     """
-    from behavior_id.atomic_io import write_text
+    from behavior_id.runtime.atomic_io import write_text
 
     changed = []
     new_texts = {}

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.config_loading import ConfigError, build_from_file
+from behavior_id.config.loading import ConfigError, build_from_file
+from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.summary_table import _number
 
 #: The measures taken from each summary row.

@@ -15,8 +15,8 @@ from pathlib import Path
 from PIL import Image
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_with
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.loading import ConfigError
+from behavior_id.runtime.atomic_io import write_with
 from behavior_id.studies.traffic import Scenario, shapes
 
 #: highway-env's frame size [px] for the videos (its default is 600 x 150).
@@ -35,13 +35,14 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
     """
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
     from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.adapters.traffic_recording import env_settings
     from behavior_id.core.risk_aware_planner import choose_action
 
     setting = scenario.lane_change[0]
     shape = shapes(scenario, Path("results") / scenario.scenario, False)[setting.name]
     env = BehaviorEnv(scenario.env, scenario.env_config, render_mode="rgb_array",
                       noise=scenario.noise[0].model(),
-                      settings={**scenario.env_settings(setting), **FRAME},
+                      settings={**env_settings(scenario, setting), **FRAME},
                       sensor_range=scenario.sensor_range, risk=scenario.risk, shape=shape,
                       bank=scenario.bank, actors=scenario.actors, duration=scenario.duration)
     obs, _ = env.reset(seed=seed)

@@ -22,12 +22,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from behavior_id.config.calibration_file import Calibration
 from behavior_id.core.lane_map import LaneMap
 from behavior_id.core.lateral_fit import fit_lateral
 from behavior_id.core.lateral_segments import LateralSegments, lateral_segments
 from behavior_id.core.position_truth import PositionTruthRule, position_truth
 from behavior_id.core.recording import Recording
-from behavior_id.studies.calibration_file import Calibration
 
 #: Fewer lane changes than this leave the lane-change models uncalibrated (a lane-keeping
 #: recording's few drifts over a line are no sample of lane changes).

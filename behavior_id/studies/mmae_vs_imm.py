@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.config_loading import ConfigError, build_from_file, load_toml
+from behavior_id.config.loading import ConfigError, build_from_file, load_toml
 from behavior_id.core.imm import IMMBank, transition_matrix
 from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.runtime.atomic_io import write_csv, write_text
 
 ESTIMATORS = ("mmae", "mmae_floor", "imm")
 COLUMNS = ["stage", "case", "maneuver", "estimator", "runs", "identified_pct", "median_s",

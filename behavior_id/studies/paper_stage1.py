@@ -20,14 +20,14 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv
-from behavior_id.config_loading import ConfigError, build_from_file
+from behavior_id.config.loading import ConfigError, build_from_file
 from behavior_id.core.bank_recipes import maneuver_models
 from behavior_id.core.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
 from behavior_id.core.lane_change import JACOBIANS
 from behavior_id.core.maneuver_bank import diagonal
 from behavior_id.core.mmae_bank import MMAEBank
 from behavior_id.core.synthetic_truth import measure, simulate
+from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.study_figures import plot_summary, plot_weights
 
 MANEUVERS = ("straight", "left", "right")

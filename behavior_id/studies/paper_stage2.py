@@ -21,13 +21,13 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.config_loading import build_from_file
+from behavior_id.config.loading import build_from_file
 from behavior_id.core import single_track
 from behavior_id.core.bank_recipes import maneuver_models
 from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.maneuver_bank import diagonal
 from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.paper_stage1 import (
     MANEUVERS,
     RUN_COLUMNS,

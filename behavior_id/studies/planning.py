@@ -13,11 +13,11 @@ Four policies drive the ego of a scenario's traffic, on the same seeds:
 Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` built from the
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
-Episodes run in parallel on a local process pool (:mod:`behavior_id.cell_pool`); the tables do
-not depend on the number of workers. Each finished episode is kept in ``<out>/.plan_cells/``,
-keyed by a hash of everything that determines it (the scenario, the cell and the package's
-source code), so a run that is killed and restarted skips its finished episodes, and a code
-change starts afresh.
+Episodes run in parallel on a local process pool (:mod:`behavior_id.runtime.cell_pool`); the
+tables do not depend on the number of workers. Each finished episode is kept in
+``<out>/.plan_cells/``, keyed by a hash of everything that determines it (the scenario, the
+cell and the package's source code), so a run that is killed and restarted skips its finished
+episodes, and a code change starts afresh.
 
 The summary gives, per policy, the crash rate with its Wilson 95 % interval, the mean speed
 and lane changes per episode with Student-t 95 % intervals, and one-sided Fisher exact tests
@@ -34,10 +34,10 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.cell_pool import cell_key, run_cells
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.loading import ConfigError
 from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.runtime.atomic_io import write_csv, write_text
+from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies.traffic import Scenario, shapes
 
 POLICIES = ("mmae", "constant_velocity", "idle", "random")
@@ -60,6 +60,7 @@ class PlanCell:
 def run_episode(cell: PlanCell) -> dict[str, object]:
     """Drive one episode with one policy; returns its row of ``plan_episodes.csv``."""
     from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.adapters.traffic_recording import env_settings
     from behavior_id.core.risk_aware_planner import choose_action
 
     scenario = cell.scenario
@@ -67,7 +68,7 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
     prediction = "constant_velocity" if cell.policy == "constant_velocity" else "behaviors"
     env = BehaviorEnv(scenario.env, scenario.env_config,
                       noise=scenario.noise[cell.noise].model(),
-                      settings=scenario.env_settings(setting),
+                      settings=env_settings(scenario, setting),
                       sensor_range=scenario.sensor_range,
                       risk=dataclasses.replace(scenario.risk, prediction=prediction),
                       shape=cell.shape, bank=scenario.bank, actors=scenario.actors,
@@ -159,7 +160,7 @@ def plot(summary: pd.DataFrame, path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from behavior_id.atomic_io import write_with
+    from behavior_id.runtime.atomic_io import write_with
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
     x = np.arange(len(summary))

@@ -27,14 +27,14 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.calibration_file import Calibration
+from behavior_id.config.loading import ConfigError
 from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.position_truth import PositionTruth, position_truth
 from behavior_id.core.recording import Recording
 from behavior_id.core.tracked_bank import TrackedBank
 from behavior_id.core.traffic_identifier import TrafficIdentifier
-from behavior_id.studies.calibration_file import Calibration
+from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.identification import ESTIMATE_COLUMNS
 from behavior_id.studies.traffic.scoring import score, summarize
 from behavior_id.summary_table import markdown

@@ -5,7 +5,7 @@ settings and noise levels (by name), bank parameters (each a list of values; the
 crossed), policies (:data:`behavior_id.studies.planning.POLICIES`) and seeds. Each cell of the
 grid is one episode of :func:`behavior_id.studies.planning.run_episode`.
 
-Cells run on a local process pool or on a Dask cluster (:mod:`behavior_id.cell_pool`), each
+Cells run on a local process pool or on a Dask cluster (:mod:`behavior_id.runtime.cell_pool`), each
 kept as it finishes, so a killed sweep resumes where it stopped. The tables are built from the
 rows in grid order, so the same grid gives byte-identical CSV wherever it ran:
 
@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv, write_with
-from behavior_id.cell_pool import cell_key, run_cells
-from behavior_id.config_loading import ConfigError, build, build_from_file, load_toml
+from behavior_id.config.loading import ConfigError, build, build_from_file, load_toml
 from behavior_id.core.maneuver_bank import ManeuverBankConfig
+from behavior_id.runtime.atomic_io import write_csv, write_with
+from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies import planning, traffic
 
 #: Columns of ``cells.csv`` before the bank parameters.

@@ -8,8 +8,8 @@ estimates)``, in the order of the seeds, then the noise levels:
 * with one worker, in this process: every seed recorded in one highway-env environment, then
   cell after cell identified (the run as it always was);
 * with more (``behavior-id run SCENARIO --workers N``), each seed is recorded and identified
-  in a worker process of :func:`behavior_id.cell_pool.local_pool`, and the cells come back in
-  the same order, whichever worker finished first.
+  in a worker process of :func:`behavior_id.runtime.cell_pool.local_pool`, and the cells
+  come back in the same order, whichever worker finished first.
 
 Every episode is reset from its own seed and every noise level draws its measurements from
 ``numpy.random.default_rng([seed, noise index])``, so the cells, and the tables built from
@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.cell_pool import local_pool
+from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.runtime.cell_pool import local_pool
 from behavior_id.studies.traffic.identification import identify
-from behavior_id.studies.traffic.scenario import LaneChangeSetting, Scenario
 from behavior_id.studies.traffic.simulation import Episode, record
 from behavior_id.studies.traffic_risk import RiskRecorder
 

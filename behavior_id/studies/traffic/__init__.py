@@ -1,6 +1,7 @@
 """Lane-change identification in traffic: scenario files, simulation, identification, scoring.
 
-* :mod:`.scenario`: the scenario file's schema (``scenarios/*.toml``);
+* :mod:`behavior_id.config.scenario`: the scenario file's schema (``scenarios/*.toml``),
+  re-exported here;
 * :mod:`.simulation`: one recorded highway-env episode per seed and setting;
 * :mod:`.calibration`: the lane-change shape of the traffic, and its cache;
 * :mod:`.identification`: every bank variant on an episode at a noise level;
@@ -8,9 +9,7 @@
 * :mod:`.runner`: a scenario run, writing its tables and figures.
 """
 
-from behavior_id.studies.traffic.calibration import calibrate, calibration_path, shapes
-from behavior_id.studies.traffic.runner import run
-from behavior_id.studies.traffic.scenario import (
+from behavior_id.config.scenario import (
     Actor,
     ExpectedRisk,
     LaneChangeSetting,
@@ -18,6 +17,8 @@ from behavior_id.studies.traffic.scenario import (
     Scenario,
     load,
 )
+from behavior_id.studies.traffic.calibration import calibrate, calibration_path, shapes
+from behavior_id.studies.traffic.runner import run
 from behavior_id.studies.traffic.scoring import evaluate, summarize
 from behavior_id.studies.traffic.simulation import events_of, record
 

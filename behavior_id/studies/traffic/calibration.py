@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.loading import ConfigError
+from behavior_id.config.scenario import Scenario
 from behavior_id.core.maneuver_bank import LaneChangeShape
-from behavior_id.studies.traffic.scenario import Scenario
+from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.studies.traffic.simulation import CALIBRATION_SEED0, events_of, record
 
 #: The calibrated columns of ``calibration.csv``, in the order of :class:`LaneChangeShape`.

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv, write_text
+from behavior_id.config.scenario import Scenario
 from behavior_id.core.position_truth import position_truth
 from behavior_id.core.traffic_metrics import LABELS
+from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.calibration import shapes
-from behavior_id.studies.traffic.scenario import Scenario
 from behavior_id.studies.traffic.scoring import evaluate, evaluate_positions, summarize
 from behavior_id.studies.traffic.simulation import events_of
 from behavior_id.studies.traffic_risk import summarize_risk

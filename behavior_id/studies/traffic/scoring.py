@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from behavior_id.config.scenario import Scenario
 from behavior_id.core.position_truth import PositionTruth
 from behavior_id.core.traffic_metrics import (
     LABELS,
@@ -18,7 +19,6 @@ from behavior_id.core.traffic_metrics import (
     false_alarms,
     model_of_direction,
 )
-from behavior_id.studies.traffic.scenario import Scenario
 
 #: Columns of a lane-change event's detection row (before the run's tags).
 DETECTION_COLUMNS = ["vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s", "tracked_s",

@@ -12,10 +12,10 @@ from typing import NamedTuple
 import pandas as pd
 from tqdm import tqdm
 
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.loading import ConfigError
+from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.lane_change_events import lane_change_events
 from behavior_id.core.lane_map import LaneMap
-from behavior_id.studies.traffic.scenario import LaneChangeSetting, Scenario
 
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
 CALIBRATION_SEED0 = 100_000
@@ -44,10 +44,10 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
     """Simulate and record one episode per seed, with highway-env or SUMO."""
     if scenario.simulator == "sumo":
         return _record_sumo(scenario, setting, seeds, progress)
-    from behavior_id.adapters.traffic_recording import make_env, record_episode
+    from behavior_id.adapters.traffic_recording import env_settings, make_env, record_episode
 
     try:
-        env = make_env(scenario.env, scenario.env_config, scenario.env_settings(setting))
+        env = make_env(scenario.env, scenario.env_config, env_settings(scenario, setting))
     except ValueError as error:
         raise ConfigError(f"scenario {scenario.scenario!r}: {error}") from error
     out = []

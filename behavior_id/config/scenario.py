@@ -1,7 +1,7 @@
 """The traffic scenario file (``scenarios/*.toml``): its schema, validated on load.
 
 Unknown keys, in the testbed's tables and in ``[env_config]`` alike, are errors (the
-strict loading of :mod:`behavior_id.config_loading`).
+strict loading of :mod:`behavior_id.config.loading`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from behavior_id.config_loading import build_from_file
+from behavior_id.config.loading import build_from_file
 from behavior_id.core.detection import DEFAULT_THRESHOLD
 from behavior_id.core.maneuver_bank import ManeuverBankConfig
 from behavior_id.core.measurement_noise import NoiseModel
@@ -417,15 +417,6 @@ class Scenario:
     def steps(self) -> int:
         """Steps per episode."""
         return round(self.duration * self.frequency)
-
-    def env_settings(self, setting: LaneChangeSetting) -> dict[str, Any]:
-        """The testbed's highway-env settings for one lane-change setting (besides env_config)."""
-        from behavior_id.adapters.vehicle_classes import lane_change_vehicle
-
-        return {"simulation_frequency": self.frequency,
-                "policy_frequency": self.frequency, "duration": self.duration,
-                "other_vehicles_type": lane_change_vehicle(setting.tau_lateral,
-                                                           setting.tau_heading)}
 
 
 def load(path: str | Path, data: dict) -> Scenario:

@@ -53,9 +53,9 @@ def write_with(path: str | Path, writer: Callable[[Path], None]) -> Path:
     return path
 
 
-#: Tables of at least this many rows are written by :func:`behavior_id.csv_formatting.csv_bytes`
-#: (the same text as pandas' ``to_csv``, compiled: a replay's million-row ``tracks.csv`` took
-#: 16 s through pandas).
+#: Tables of at least this many rows are written by
+#: :func:`behavior_id.runtime.csv_formatting.csv_bytes` (the same text as pandas' ``to_csv``,
+#: compiled: a replay's million-row ``tracks.csv`` took 16 s through pandas).
 COMPILED_ROWS = 20_000
 
 
@@ -73,7 +73,7 @@ def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
             pd.api.types.is_numeric_dtype(t) or pd.api.types.is_bool_dtype(t)
             or pd.api.types.is_object_dtype(t) or pd.api.types.is_string_dtype(t)
             for t in frame.dtypes):
-        from behavior_id.csv_formatting import csv_bytes
+        from behavior_id.runtime.csv_formatting import csv_bytes
 
         text = csv_bytes(frame)
         return write_with(path, lambda tmp: tmp.write_bytes(text))

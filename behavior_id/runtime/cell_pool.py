@@ -37,8 +37,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from behavior_id.atomic_io import write_text
-from behavior_id.config_loading import ConfigError
+from behavior_id.config.loading import ConfigError
+from behavior_id.runtime.atomic_io import write_text
 
 #: Libraries whose versions are part of every cell key.
 KEYED_LIBRARIES = ("highway-env", "gymnasium", "numpy", "scipy", "numba")
