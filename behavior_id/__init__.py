@@ -1,9 +1,9 @@
 """behavior_id: identify and predict the maneuvers of traffic participants (MMAE)."""
 
 from behavior_id import registration
-from behavior_id.core.constant_velocity import ConstantVelocity
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
 
 __all__ = ["ConstantVelocity", "MMAEBank", "SinusoidalLaneChange"]
 __version__ = "0.1.0"

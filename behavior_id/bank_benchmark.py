@@ -3,8 +3,8 @@
 One vehicle-step is one track advanced by all M filters (predict and update), the weight update
 and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
 on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
-timed as the best of several repeats. The batched IMM (:mod:`behavior_id.core.imm`, its mixing
-in numpy before the same kernels) is timed in the same run, so MMAE's cost against IMM's is a
+timed as the best of several repeats. The batched IMM (:mod:`behavior_id.core.filters.imm`, its
+mixing in numpy before the same kernels) is timed in the same run, so MMAE's cost against IMM's is a
 ratio too.
 
 The filterpy loop costs the same per track whatever n is (its filters are independent Python
@@ -22,13 +22,13 @@ import numpy as np
 import pandas as pd
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
-from behavior_id.core.bank_recipes import maneuver_models
-from behavior_id.core.imm import IMMBank, transition_matrix
-from behavior_id.core.kalman import predict_kernel, update_kernel
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.mixture import combine_kernel, log_weights_kernel
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.motion_model import N_PARAMS, MotionModel
+from behavior_id.core.filters.imm import IMMBank, transition_matrix
+from behavior_id.core.filters.kalman import predict_kernel, update_kernel
+from behavior_id.core.filters.mixture import combine_kernel, log_weights_kernel
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
+from behavior_id.core.models.motion_model import N_PARAMS, MotionModel
+from behavior_id.core.tracking.bank_recipes import maneuver_models
 from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.runtime.peak_memory import baseline_mib, peak_rss_mib
 

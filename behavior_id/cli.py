@@ -142,7 +142,7 @@ def _with_calibration(module: object, study: object, path: Path, calibration: Pa
     import dataclasses
 
     from behavior_id.config import calibration_file
-    from behavior_id.core.maneuver_bank import SHAPE_FIELDS
+    from behavior_id.core.tracking.maneuver_bank import SHAPE_FIELDS
 
     if not module.__name__.endswith(".traffic"):
         raise ConfigError(f"{path}: --calibration goes with a scenario file")

@@ -17,8 +17,8 @@ import gymnasium as gym
 import pandas as pd
 
 from behavior_id.adapters.highway_observer import ManeuverObserver
-from behavior_id.core.measurement_noise import NoiseModel
-from behavior_id.core.pair_risk import RiskSettings
+from behavior_id.core.risk.pair_risk import RiskSettings
+from behavior_id.core.tracking.measurement_noise import NoiseModel
 from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.runtime.peak_memory import peak_rss_mib
 

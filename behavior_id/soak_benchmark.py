@@ -48,8 +48,8 @@ def run_soak(minutes: float, vehicles: int, sensor_range: float, out_dir: str | 
     from behavior_id.adapters.endless_traffic import make_endless, renew_traffic
     from behavior_id.adapters.highway_observer import ManeuverObserver
     from behavior_id.adapters.traffic_recording import ego_drives_itself, make_env
-    from behavior_id.core.measurement_noise import NoiseModel
-    from behavior_id.core.pair_risk import RiskSettings
+    from behavior_id.core.risk.pair_risk import RiskSettings
+    from behavior_id.core.tracking.measurement_noise import NoiseModel
 
     env = make_env("highway-v0", {"vehicles_count": vehicles, "lanes_count": 4},
                    {"simulation_frequency": FREQUENCY, "policy_frequency": FREQUENCY,

@@ -69,9 +69,9 @@ def _one(vehicles: int, model: str, seconds: float, seed: int) -> dict:
 
     from behavior_id.adapters.sumo_traffic import VehicleReader, running
     from behavior_id.config.scenario import LaneChangeSetting, SumoRoad
-    from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-    from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-    from behavior_id.core.traffic_identifier import TrafficIdentifier
+    from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+    from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
+    from behavior_id.core.tracking.traffic_identifier import TrafficIdentifier
 
     length = road_length(vehicles)
     road = SumoRoad(points=((0.0, 0.0), (length, 0.0)), lanes=LANES, lane_width=LANE_WIDTH,

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from behavior_id.core.constant_velocity import ConstantVelocity
-from behavior_id.core.lane_change import SinusoidalLaneChange
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
 
 
 def three_models(width: float, length: float, start: float = 0.0):

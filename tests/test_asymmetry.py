@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from behavior_id.config.loading import load_toml
-from behavior_id.core.lane_change import SinusoidalLaneChange
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
 from behavior_id.studies import asymmetry
 
 ROOT = Path(__file__).resolve().parents[1]

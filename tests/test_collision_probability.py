@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
 
-from behavior_id.core.collision_probability import rectangle_probability
+from behavior_id.core.risk.collision_probability import rectangle_probability
 
 SEEDS = range(8)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.detection import detection_time, first_argmax_time
+from behavior_id.core.scoring.detection import detection_time, first_argmax_time
 
 TIMES = 10.0 + 0.5 * np.arange(6)  # 10.0, 10.5, ..., 12.5 s
 NAN = np.nan

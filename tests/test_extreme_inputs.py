@@ -5,13 +5,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from behavior_id.core.bank_recipes import lane_target_models, maneuver_models
-from behavior_id.core.collision_probability import rectangle_probability
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.pair_risk import RiskAssessor, RiskSettings
-from behavior_id.core.risk_metrics import distance_to_collision, time_to_collision, time_to_react
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.risk.collision_probability import rectangle_probability
+from behavior_id.core.risk.pair_risk import RiskAssessor, RiskSettings
+from behavior_id.core.risk.risk_metrics import (
+    distance_to_collision,
+    time_to_collision,
+    time_to_react,
+)
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.bank_recipes import lane_target_models, maneuver_models
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 row = st.one_of(st.tuples(finite, finite), st.just((np.nan, np.nan)))

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from behavior_id.core.bank_recipes import maneuver_models
-from behavior_id.core.imm import IMMBank, mix, transition_matrix
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.filters.imm import IMMBank, mix, transition_matrix
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.tracking.bank_recipes import maneuver_models
 
 DT = 0.1
 H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
-from behavior_id.core import kalman
-from behavior_id.core.constant_velocity import ConstantVelocity
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.synthetic_truth import measure, simulate
+from behavior_id.core.filters import kalman
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
+from behavior_id.core.truth.synthetic_truth import measure, simulate
 
 SEEDS = range(6)
 DT = 0.1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.lane_change_events import EVENT_FIELDS, lane_change_events
+from behavior_id.core.truth.lane_change_events import EVENT_FIELDS, lane_change_events
 
 WIDTH = 3.7
 NEAR = 0.36  # within 0.1 lane widths (0.37 m) of the target's centre

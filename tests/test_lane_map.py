@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
 
 # -- straight: the road frame is the world frame, exactly --------------------------------------
 

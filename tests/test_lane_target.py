@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from behavior_id.core import kalman, motion_model
-from behavior_id.core.bank_recipes import lane_target_models
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.lane_reference import LaneReference
-from behavior_id.core.lane_target import LaneTarget, fit_gains
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.mixture import combine
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.synthetic_truth import simulate
+from behavior_id.core.filters import kalman
+from behavior_id.core.filters.mixture import combine
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models import motion_model
+from behavior_id.core.models.lane_target import LaneTarget, fit_gains
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.bank_recipes import lane_target_models
+from behavior_id.core.tracking.lane_reference import LaneReference
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.truth.synthetic_truth import simulate
 
 SEEDS = range(6)
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
@@ -392,8 +393,8 @@ def test_the_models_take_the_lane_geometry_of_their_slots_at_the_track_station()
     s = np.linspace(0.0, 200.0, 401)
     ramp_centre = np.where(s < 100, -7.0, np.where(s < 120, -7.0 + 0.01 * (s - 100) ** 2,
                                                    -3.0))
-    from behavior_id.core.lane_map import Lane
-    from behavior_id.core.reference_path import ReferencePath
+    from behavior_id.core.roads.lane_map import Lane
+    from behavior_id.core.roads.reference_path import ReferencePath
 
     lanes = LaneMap(ReferencePath(np.array([[0.0, 0.0], [1e3, 0.0]])),
                     [*LaneMap.straight([0.0, 3.5, 7.0], 3.5).lanes,

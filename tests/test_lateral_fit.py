@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from behavior_id.core.lateral_fit import (
+from behavior_id.core.calibration.lateral_fit import (
     PRIOR_SPEED_STD,
     fit_lateral,
     lateral_log_likelihood,

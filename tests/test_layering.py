@@ -22,7 +22,7 @@ def imported_modules(path: Path) -> set[str]:
 
 
 def test_core_modules_import_no_simulator_and_no_upper_layer():
-    files = sorted(CORE.glob("*.py"))
+    files = sorted(CORE.rglob("*.py"))
     assert len(files) > 20
     for path in files:
         for name in imported_modules(path):
@@ -32,7 +32,7 @@ def test_core_modules_import_no_simulator_and_no_upper_layer():
 
 CHECK = """
 import sys
-import behavior_id, behavior_id.core.mmae_bank, behavior_id.core.pair_risk
+import behavior_id, behavior_id.core.filters.mmae_bank, behavior_id.core.risk.pair_risk
 import gymnasium
 assert "behavior_id/highway-v0" in gymnasium.registry
 print(','.join(sorted(m for m in sys.modules if m.split('.')[0] in ('highway_env', 'pygame'))))

@@ -8,9 +8,9 @@ import re
 import numpy as np
 import pytest
 
-from behavior_id.core.constant_velocity import ConstantVelocity
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.synthetic_truth import simulate
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
+from behavior_id.core.truth.synthetic_truth import simulate
 
 SEEDS = range(6)
 LANE_WIDTHS = (2.5, 3.5, 3.7, 4.2)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.bank_recipes import lane_target_models
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.pair_risk import RiskSettings, assess
-from behavior_id.core.prediction import predict_bank
-from behavior_id.core.risk_map import ACTIONS, EgoLimits, candidate_models, predict_candidates
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.filters.prediction import predict_bank
+from behavior_id.core.risk.pair_risk import RiskSettings, assess
+from behavior_id.core.risk.risk_map import ACTIONS, EgoLimits, candidate_models, predict_candidates
+from behavior_id.core.tracking.bank_recipes import lane_target_models
 
 DT, WIDTH, K_Y, K_V = 0.1, 4.0, 0.33, 1.0
 Q = np.diag([1e-5, 1e-3, 1e-6, 1e-5])
@@ -87,9 +87,9 @@ def test_settings_reject_bad_values(kwargs, message):
 
 
 def test_nis_windows_follow_tracks_by_id_as_they_come_and_go():
-    from behavior_id.core.lane_map import LaneMap
-    from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-    from behavior_id.core.pair_risk import RiskAssessor
+    from behavior_id.core.risk.pair_risk import RiskAssessor
+    from behavior_id.core.roads.lane_map import LaneMap
+    from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 
     settings = RiskSettings(step=0.5, nis_window=3)
     tracked = ManeuverBankConfig().build("lane_target", DT, LaneMap.straight([0.0], WIDTH),
@@ -116,7 +116,7 @@ def test_nis_windows_follow_tracks_by_id_as_they_come_and_go():
 
 
 def test_a_gated_prediction_gives_the_same_risk_as_a_full_one():
-    from behavior_id.core.pair_risk import gated
+    from behavior_id.core.risk.pair_risk import gated
 
     others = np.array([[400.0, 0.0, -4.0, 0.0], [130.0, 0.0, -4.0, 0.0],
                        [12.0, 17.0, -1.6, -1.0]])

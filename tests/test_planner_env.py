@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import behavior_id  # noqa: F401 - registers behavior_id/*
 from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS
-from behavior_id.core.risk_map import ACTIONS
+from behavior_id.core.risk.risk_map import ACTIONS
 from behavior_id.registration import HIGHWAY_ENVS
 
 FAST = {"simulation_frequency": 10, "policy_frequency": 10}
@@ -136,7 +136,7 @@ def test_equal_speeds_at_reset_read_no_collision_course():
 
 def test_risk_keywords_are_loaded_strictly_at_construction():
     from behavior_id.adapters.planner_env import BehaviorEnv
-    from behavior_id.core.risk_map import EgoLimits
+    from behavior_id.core.risk.risk_map import EgoLimits
 
     with pytest.raises(ValueError, match=r"risk\.limits: unknown key 'max_brakin'"):
         gym.make("behavior_id/highway-v0", risk={"limits": {"max_brakin": 5.0}})

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.position_truth import PositionTruthRule, position_truth
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.truth.position_truth import PositionTruthRule, position_truth
 
 DT = 0.1
 WIDTH = 3.6

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from behavior_id.core.bank_recipes import lane_target_models
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.prediction import predict_bank, predict_constant_velocity, propagate
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.filters.prediction import predict_bank, predict_constant_velocity, propagate
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
+from behavior_id.core.tracking.bank_recipes import lane_target_models
 
 SEEDS = range(5)
 DT = 0.1
@@ -51,7 +51,7 @@ def test_propagation_equals_filterpy_predict_steps(seed, kind):
 def test_constant_velocity_prediction_closed_form_with_a_coarser_step(seed):
     """P_H = F^H P F'^H + sum_k F^k Q_s F'^k with Q_s = Q step / dt."""
     rng = np.random.default_rng(seed)
-    from behavior_id.core.constant_velocity import ConstantVelocity
+    from behavior_id.core.models.constant_velocity import ConstantVelocity
 
     x0 = rng.normal(0, 1, (1, 4)) + np.array([0, 25, 0, 0])
     P0, Q = helpers.random_spd(rng, 4, 0.5), helpers.random_spd(rng, 4, 1e-3)

@@ -15,9 +15,9 @@ from behavior_id.adapters.recordings import FORMATS, detect_format, read
 from behavior_id.adapters.recordings import commonroad_scenario as commonroad
 from behavior_id.adapters.recordings.ngsim_trajectories import COLUMNS as NGSIM_COLUMNS
 from behavior_id.adapters.recordings.ngsim_trajectories import FOOT, ZONE_COLUMNS
-from behavior_id.core.lane_estimation import estimate_lanes, moving_average
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording, check
+from behavior_id.core.roads.lane_estimation import estimate_lanes, moving_average
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording, check
 
 DATA = Path(__file__).resolve().parent / "data"
 I80 = DATA / "ngsim_i80"

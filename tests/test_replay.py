@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 
 from behavior_id.config.calibration_file import Calibration
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording
 from behavior_id.studies.replay import full_grid, replay
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -165,7 +165,7 @@ def test_calibrate_on_recordings_writes_a_calibration_that_replay_reads(tmp_path
 
 def test_the_built_in_lateral_models_are_the_shipped_ngsim_calibration():
     from behavior_id.config import calibration_file
-    from behavior_id.core.maneuver_bank import SHAPE_FIELDS
+    from behavior_id.core.tracking.maneuver_bank import SHAPE_FIELDS
 
     shipped = calibration_file.load(Path(__file__).resolve().parents[1] / "results"
                                     / "calibration" / "ngsim_dev_A.toml")

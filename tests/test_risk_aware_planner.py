@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.risk_aware_planner import choose_action
-from behavior_id.core.risk_map import ACTIONS
+from behavior_id.core.risk.risk_aware_planner import choose_action
+from behavior_id.core.risk.risk_map import ACTIONS
 
 NONE, LONG, NEAR = 2, 1, 0  # indices in HORIZONS
 ALL = np.ones(5, dtype=np.int8)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.bank_recipes import lane_target_models
-from behavior_id.core.collision_probability import rectangle_probability
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.prediction import predict_bank
-from behavior_id.core.risk_map import (
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.filters.prediction import predict_bank
+from behavior_id.core.risk.collision_probability import rectangle_probability
+from behavior_id.core.risk.risk_map import (
     ACTIONS,
     EgoLimits,
     candidate_models,
@@ -17,6 +16,7 @@ from behavior_id.core.risk_map import (
     predict_candidates,
     time_to_conflict,
 )
+from behavior_id.core.tracking.bank_recipes import lane_target_models
 
 DT, WIDTH, K_Y, K_V = 0.1, 4.0, 0.33, 1.0
 Q = np.diag([1e-3, 0.1, 1e-4, 1e-3])
@@ -89,7 +89,7 @@ def test_limits_reject_bad_values():
 
 
 def test_action_of_side():
-    from behavior_id.core.risk_map import action_of_side
+    from behavior_id.core.risk.risk_map import action_of_side
 
     assert [ACTIONS[action_of_side(s)] for s in (1, 0, -1)] == ["LANE_LEFT", "IDLE",
                                                                  "LANE_RIGHT"]

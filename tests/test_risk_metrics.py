@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from behavior_id.core.risk_metrics import (
+from behavior_id.core.risk.risk_metrics import (
     distance_to_collision,
     time_headway,
     time_to_collision,
@@ -115,7 +115,7 @@ def test_a_rounding_error_of_closing_speed_is_no_collision_course():
     """Vehicles at equal speed read a closing speed of one float unit (25 - nextafter(25, 0)
     = 3.6e-15 m/s): before, a TTC and a time to react of 1.4e16 s; now inf, as for exactly
     equal speeds. Closing at 2e-6 m/s, above the tolerance of 1e-6, still closes."""
-    from behavior_id.core.risk_metrics import CLOSING_TOLERANCE
+    from behavior_id.core.risk.risk_metrics import CLOSING_TOLERANCE
 
     ego = state(0, 25.0)
     rounded = state(55, np.nextafter(25.0, 0.0))

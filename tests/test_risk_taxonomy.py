@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from behavior_id.core.risk_taxonomy import (
+from behavior_id.core.risk.risk_taxonomy import (
     avoidability_label,
     crossed_divider,
     expectation_label,

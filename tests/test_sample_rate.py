@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.config.calibration_file import Calibration
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording, check
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording, check
 from behavior_id.studies.replay import replay
 
 WIDTH = 3.6

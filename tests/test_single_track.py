@@ -13,7 +13,7 @@ from vehiclemodels.init_ks import init_ks
 from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks
 
 from behavior_id.config.loading import load_toml
-from behavior_id.core import single_track
+from behavior_id.core.models import single_track
 from behavior_id.studies import paper_stage1, paper_stage2
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,8 +20,8 @@ from behavior_id.config.scenario import (
     SumoRoad,
     load,
 )
-from behavior_id.core.lane_change_events import lane_change_events
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.truth.lane_change_events import lane_change_events
 from behavior_id.sumo_benchmark import run_sumo_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,10 +14,10 @@ from behavior_id.adapters.traffic_recording import make_env, record_episode
 from behavior_id.adapters.vehicle_classes import lane_change_vehicle
 from behavior_id.cli import main
 from behavior_id.config.loading import load_toml
-from behavior_id.core.maneuver_bank import VARIANTS
-from behavior_id.core.measurement_noise import NoiseModel
-from behavior_id.core.pair_risk import RiskSettings
-from behavior_id.core.risk_map import ACTIONS
+from behavior_id.core.risk.pair_risk import RiskSettings
+from behavior_id.core.risk.risk_map import ACTIONS
+from behavior_id.core.tracking.maneuver_bank import VARIANTS
+from behavior_id.core.tracking.measurement_noise import NoiseModel
 from behavior_id.studies import traffic
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,22 +6,22 @@ import helpers
 import numpy as np
 import pytest
 
-from behavior_id.core.detection import detection_time
-from behavior_id.core.imm import IMMBank, transition_matrix
-from behavior_id.core.lane_anchoring import LaneAnchoring
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.motion_model import transition
-from behavior_id.core.synthetic_truth import simulate
-from behavior_id.core.tracked_bank import TrackedBank
-from behavior_id.core.traffic_metrics import (
+from behavior_id.core.filters.imm import IMMBank, transition_matrix
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.motion_model import transition
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.scoring.detection import detection_time
+from behavior_id.core.scoring.traffic_metrics import (
     confusion,
     event_detections,
     false_alarms,
     model_of_direction,
 )
+from behavior_id.core.tracking.lane_anchoring import LaneAnchoring
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.tracking.tracked_bank import TrackedBank
+from behavior_id.core.truth.synthetic_truth import simulate
 
 DT = 0.1
 WIDTH = 3.7

@@ -3,7 +3,7 @@
 highway-env's world ``y`` points down the screen (to the right of ``x``); the ISO 8855 world
 frame of the testbed is ``(x, -y)``. :func:`world_iso` makes that conversion, the only one for
 highway-env positions, and :func:`lane_map` builds the road's
-:class:`~behavior_id.core.lane_map.LaneMap`:
+:class:`~behavior_id.core.roads.lane_map.LaneMap`:
 
 * **the reference** is lane 0 of the road's main chain of edges: among the chains of
   consecutive edges driven in the road's direction (:func:`road_edge`), the one with the most
@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 from highway_env.road.lane import StraightLane
 
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
 
 Edge = tuple[str, str]
 #: Spacing of the samples along a curved lane's centre line [m].

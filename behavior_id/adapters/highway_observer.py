@@ -2,14 +2,14 @@
 
 At every step the observer reads the vehicles within the sensor range, projects their positions
 into the ISO 8855 road frame of the road's lane map (:mod:`.highway_lanes`), and takes the
-testbed's one step path (:class:`~behavior_id.core.traffic_identifier.TrafficIdentifier`):
+testbed's one step path (:class:`~behavior_id.core.tracking.traffic_identifier.TrafficIdentifier`):
 measurement noise drawn from its own generator (seeded from the reset seed, never
 ``env.np_random``, so the same seed gives the same traffic at every noise level), then one
 batched maneuver bank for all tracked vehicles.
 ``info["tracks"]`` is a table with one row per tracked vehicle (:data:`TRACK_COLUMNS`): its
 stable id, its estimate in the road frame and in highway-env's world coordinates, and its
 maneuver probabilities. With ``risk`` settings, the observer also assesses the ego against every
-track (:class:`~behavior_id.core.pair_risk.RiskAssessor`): the table gains the pair's risk
+track (:class:`~behavior_id.core.risk.pair_risk.RiskAssessor`): the table gains the pair's risk
 (:data:`RISK_COLUMNS`) and ``info["risk_map"]`` has the ego's candidate maneuvers.
 
 The tables are dicts of equal-length numpy columns (labels as object arrays):
@@ -29,13 +29,13 @@ import numpy as np
 from behavior_id.adapters.highway_lanes import ego_velocity, lane_map, lane_truth, world_iso
 from behavior_id.adapters.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
-from behavior_id.core.risk_map import ACTIONS, action_of_side
-from behavior_id.core.tracked_bank import TrackedBank
-from behavior_id.core.traffic_identifier import TrafficIdentifier
+from behavior_id.core.risk.pair_risk import PairRisk, RiskAssessor, RiskSettings
+from behavior_id.core.risk.risk_map import ACTIONS, action_of_side
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.tracking.tracked_bank import TrackedBank
+from behavior_id.core.tracking.traffic_identifier import TrafficIdentifier
 
 #: Columns of ``info["tracks"]``: road frame [m, m/s] (y left), world [m] (highway-env's, y right).
 TRACK_COLUMNS = ["vehicle_id", "x", "vx", "y", "vy", "world_x", "world_y", "p_straight",
@@ -92,7 +92,7 @@ class ManeuverObserver(gym.Wrapper):
         self.assessor: RiskAssessor | None = None
         #: The ego's road-frame state ``(x, vx, y, vy)`` at the latest step.
         self.ego_state = np.zeros(4)
-        #: The latest :class:`~behavior_id.core.pair_risk.PairRisk` (with risk settings).
+        #: The latest :class:`~behavior_id.core.risk.pair_risk.PairRisk` (with risk settings).
         self.risk: PairRisk | None = None
         self._seeds = np.random.SeedSequence()  # until a reset brings a seed
         #: Called after highway-env's reset and before the first observation, if set.

@@ -15,8 +15,8 @@ observation, in a declared ``spaces.Dict``:
   ``IDLE``, ``LANE_RIGHT``, ``FASTER``, ``SLOWER``): ``p_collision``, ``time_to_conflict``
   [s] (capped at the horizon: a conflict-free action reads the horizon, and its horizon class
   is ``none``), ``horizon`` (index in
-  :data:`~behavior_id.core.risk_taxonomy.HORIZONS`) and ``expectation`` (index in
-  :data:`~behavior_id.core.risk_taxonomy.EXPECTATIONS`);
+  :data:`~behavior_id.core.risk.risk_taxonomy.HORIZONS`) and ``expectation`` (index in
+  :data:`~behavior_id.core.risk.risk_taxonomy.EXPECTATIONS`);
 * ``action_mask``: 1 for the actions highway-env offers now.
 
 ``info["tracks"]`` and ``info["risk_map"]`` are the observer's tables. The ids
@@ -51,12 +51,12 @@ from behavior_id.adapters.highway_observer import ManeuverObserver
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 from behavior_id.adapters.traffic_recording import make_env
 from behavior_id.config.loading import build
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.measurement_noise import NoiseModel
-from behavior_id.core.pair_risk import RiskSettings
-from behavior_id.core.prediction import predict_bank, predict_constant_velocity
-from behavior_id.core.risk_map import ACTIONS
-from behavior_id.core.risk_taxonomy import EXPECTATIONS, HORIZONS
+from behavior_id.core.filters.prediction import predict_bank, predict_constant_velocity
+from behavior_id.core.risk.pair_risk import RiskSettings
+from behavior_id.core.risk.risk_map import ACTIONS
+from behavior_id.core.risk.risk_taxonomy import EXPECTATIONS, HORIZONS
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.tracking.measurement_noise import NoiseModel
 
 #: Bound of the observed speeds [m/s] (the observation clips to it).
 MAX_SPEED = 100.0

@@ -1,6 +1,6 @@
 """Lane-change intent truth from SUMO's own lane-change state: target lane and side per step.
 
-The testbed's events (:mod:`behavior_id.core.lane_change_events`) read a maneuver from three
+The testbed's events (:mod:`behavior_id.core.truth.lane_change_events`) read a maneuver from three
 truth fields per step: the target lane, the side of the target (+1 left, -1 right, 0 none)
 and the offset from the target's centre. Here they come from what SUMO exposes of the
 maneuver it runs, not from positions:

@@ -12,7 +12,7 @@ from its vertices, so that every junction between two edges is a straight contin
 same lanes with no area of its own; the network has no internal links (a vehicle moves from
 the end of one edge to the start of the next, which is the same point). Each edge's ``shape``
 is lane 0's line offset to the left by ``(lanes - 1) / 2`` lane widths along the miter normals
-of :class:`~behavior_id.core.reference_path.ReferencePath` (``spreadType="center"``: SUMO lays
+of :class:`~behavior_id.core.roads.reference_path.ReferencePath` (``spreadType="center"``: SUMO lays
 the lanes symmetrically about it), so that SUMO's lane 0 comes back on ``points`` and lane
 ``k`` at ``k`` lane widths to its left, along bends too. ``--offset.disable-normalization``
 keeps the given coordinates (netconvert would otherwise move the network to the origin) and
@@ -21,7 +21,7 @@ keeps the given coordinates (netconvert would otherwise move the network to the 
 **The lane map** (:func:`lane_map`), read with ``sumolib.net.readNet``: the reference is the
 shape of lane 0 of the edge chain, joined end to end (SUMO's lane 0 is the rightmost; lane
 indices grow to the left, as the road frame's ``y``); each lane index is one
-:class:`~behavior_id.core.lane_map.Lane` (id = SUMO's lane index) whose centre is its shapes'
+:class:`~behavior_id.core.roads.lane_map.Lane` (id = SUMO's lane index) whose centre is its shapes'
 offset ``d`` in that frame, and whose width is SUMO's. A lane whose ``d`` varies by no more
 than :data:`SHAPE_TOLERANCE` (SUMO's rounding of the shapes) is parallel to the reference and
 keeps one station, at the median ``d``; on a straight road along +x from the origin the road
@@ -46,8 +46,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
 
 if TYPE_CHECKING:  # the adapters take the scenario's types without importing the studies
     from behavior_id.config.scenario import SumoRoad

@@ -49,7 +49,7 @@ import traci.constants as tc
 
 from behavior_id.adapters.sumo_intent import LaneChangeIntent
 from behavior_id.adapters.sumo_network import SumoNetwork, build_network
-from behavior_id.core.lane_map import LaneMap
+from behavior_id.core.roads.lane_map import LaneMap
 
 if TYPE_CHECKING:  # the adapters take the scenario's types without importing the studies
     from behavior_id.config.scenario import LaneChangeSetting, Scenario, SumoRoad

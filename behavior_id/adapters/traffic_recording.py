@@ -32,7 +32,7 @@ from behavior_id.adapters.highway_lanes import (
 from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
 from behavior_id.adapters.vehicle_classes import lane_change_vehicle
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
-from behavior_id.core.lane_map import LaneMap
+from behavior_id.core.roads.lane_map import LaneMap
 
 TRUTH_FIELDS = ("lane", "target", "side", "target_offset", "speed", "crashed")
 

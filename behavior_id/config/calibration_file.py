@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from behavior_id.config.loading import build_from_file, load_toml
-from behavior_id.core.detection import DEFAULT_THRESHOLD
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.position_truth import PositionTruthRule
+from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.truth.position_truth import PositionTruthRule
 from behavior_id.runtime.atomic_io import write_text
 
 #: The lateral models a replay assumes when its calibration sets none: real traffic's, the

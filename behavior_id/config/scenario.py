@@ -15,13 +15,13 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.config.loading import build_from_file
-from behavior_id.core.detection import DEFAULT_THRESHOLD
-from behavior_id.core.maneuver_bank import ManeuverBankConfig
-from behavior_id.core.measurement_noise import NoiseModel
-from behavior_id.core.pair_risk import RiskSettings
-from behavior_id.core.position_truth import PositionTruthRule
-from behavior_id.core.reference_path import ReferencePath
-from behavior_id.core.risk_map import ACTIONS
+from behavior_id.core.risk.pair_risk import RiskSettings
+from behavior_id.core.risk.risk_map import ACTIONS
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD
+from behavior_id.core.tracking.maneuver_bank import ManeuverBankConfig
+from behavior_id.core.tracking.measurement_noise import NoiseModel
+from behavior_id.core.truth.position_truth import PositionTruthRule
 
 SIMULATORS = ("highway-env", "sumo")
 SUMO_MODELS = ("SL2015", "LC2013")

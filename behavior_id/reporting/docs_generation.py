@@ -61,7 +61,7 @@ CONFIGURATION_ROOTS = (
     ("Calibration files (`results/calibration/*.toml`)",
      "behavior_id.config.calibration_file:Calibration",
      "behavior-id calibrate writes them; run / replay --calibration read them"),
-    ("The gym environment's `risk=` keyword", "behavior_id.core.pair_risk:RiskSettings",
+    ("The gym environment's `risk=` keyword", "behavior_id.core.risk.pair_risk:RiskSettings",
      "gym.make(\"behavior_id/highway-v0\", risk={...})"),
 )
 

@@ -32,7 +32,7 @@ from scipy import stats
 from tqdm import tqdm
 
 from behavior_id.config.loading import build_from_file
-from behavior_id.core.lane_change import JACOBIANS
+from behavior_id.core.models.lane_change import JACOBIANS
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.paper_stage1 import NoiseCase, Stage1Study, run_cell
 

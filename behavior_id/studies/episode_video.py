@@ -36,7 +36,7 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
     from behavior_id.adapters.planner_env import BehaviorEnv
     from behavior_id.adapters.traffic_recording import env_settings
-    from behavior_id.core.risk_aware_planner import choose_action
+    from behavior_id.core.risk.risk_aware_planner import choose_action
 
     setting = scenario.lane_change[0]
     shape = shapes(scenario, Path("results") / scenario.scenario, False)[setting.name]

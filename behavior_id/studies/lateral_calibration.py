@@ -1,9 +1,9 @@
 """Calibration of the lane-target models from trajectories, by maximum likelihood.
 
 Any source (a recording, or a simulator's episodes) is read the same way: its truth from
-positions (:mod:`behavior_id.core.position_truth`) cuts its tracks into lane-keeping and
-lane-change stretches (:mod:`behavior_id.core.lateral_segments`), and
-:func:`~behavior_id.core.lateral_fit.fit_lateral` fits the lateral model to each kind:
+positions (:mod:`behavior_id.core.truth.position_truth`) cuts its tracks into lane-keeping and
+lane-change stretches (:mod:`behavior_id.core.calibration.lateral_segments`), and
+:func:`~behavior_id.core.calibration.lateral_fit.fit_lateral` fits the lateral model to each kind:
 
 * lane keeping: the straight model's ``keep_stiffness``, ``keep_damping`` and
   ``keep_noise``, and where the lanes bend enough, the ``curve_gain``;
@@ -23,11 +23,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from behavior_id.config.calibration_file import Calibration
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.lateral_fit import fit_lateral
-from behavior_id.core.lateral_segments import LateralSegments, lateral_segments
-from behavior_id.core.position_truth import PositionTruthRule, position_truth
-from behavior_id.core.recording import Recording
+from behavior_id.core.calibration.lateral_fit import fit_lateral
+from behavior_id.core.calibration.lateral_segments import LateralSegments, lateral_segments
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording
+from behavior_id.core.truth.position_truth import PositionTruthRule, position_truth
 
 #: Fewer lane changes than this leave the lane-change models uncalibrated (a lane-keeping
 #: recording's few drifts over a line are no sample of lane changes).
@@ -67,8 +67,9 @@ def fit_segments(parts: Sequence[LateralSegments], dt: float
     """Fit the lane-keeping and lane-change models to pooled stretches.
 
     Returns:
-        The bank values (keys of :class:`~behavior_id.core.maneuver_bank.ManeuverBankConfig`)
-        and the physical reading of the fits (numbers, for the calibration's ``fitted``).
+        The bank values (keys of
+        :class:`~behavior_id.core.tracking.maneuver_bank.ManeuverBankConfig`) and the physical
+        reading of the fits (numbers, for the calibration's ``fitted``).
     """
     keeping = [k for p in parts for k in p.keeping]
     changing = [c for p in parts for c in p.changing]

@@ -5,7 +5,7 @@ independently. This study measures what that choice costs or gains in identifica
 
 * ``mmae``: classic MMAE (weights in log space, no floor);
 * ``mmae_floor``: MMAE with the weight floor ``floor`` (our lock-out fix);
-* ``imm``: :class:`~behavior_id.core.imm.IMMBank` with ``stay`` on the diagonal of its
+* ``imm``: :class:`~behavior_id.core.filters.imm.IMMBank` with ``stay`` on the diagonal of its
   mode-transition matrix.
 
 Each runs the cells of the stage 1 and stage 2 experiment files it names, on the same draws.
@@ -26,8 +26,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from behavior_id.config.loading import ConfigError, build_from_file, load_toml
-from behavior_id.core.imm import IMMBank, transition_matrix
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.filters.imm import IMMBank, transition_matrix
+from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.runtime.atomic_io import write_csv, write_text
 
 ESTIMATORS = ("mmae", "mmae_floor", "imm")

@@ -21,12 +21,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from behavior_id.config.loading import ConfigError, build_from_file
-from behavior_id.core.bank_recipes import maneuver_models
-from behavior_id.core.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
-from behavior_id.core.lane_change import JACOBIANS
-from behavior_id.core.maneuver_bank import diagonal
-from behavior_id.core.mmae_bank import MMAEBank
-from behavior_id.core.synthetic_truth import measure, simulate
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.lane_change import JACOBIANS
+from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
+from behavior_id.core.tracking.bank_recipes import maneuver_models
+from behavior_id.core.tracking.maneuver_bank import diagonal
+from behavior_id.core.truth.synthetic_truth import measure, simulate
 from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.study_figures import plot_summary, plot_weights
 

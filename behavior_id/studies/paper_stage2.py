@@ -1,8 +1,8 @@
 """The paper's second stage: the MMAE bank against truth from single-track vehicle dynamics.
 
 Truth comes from commonroad-vehicle-models' single-track model
-(:mod:`behavior_id.core.single_track`): straight with the steering at zero, and lane changes from
-one period of sinusoidal steering (10 s at 10 m/s, whose 5-95 % lateral transition spans about
+(:mod:`behavior_id.core.models.single_track`): straight with the steering at zero, and lane changes
+from one period of sinusoidal steering (10 s at 10 m/s, whose 5-95 % lateral transition spans about
 60 m, as the paper reports). The bank is the paper's (constant velocity and the two sinusoidal
 lane-change models) with its lane-change length fixed at 60 m. Measurements add white noise
 ``N(0, R)`` to the positions, or Brownian motion (a random walk whose steps are ``N(0, R)``),
@@ -22,11 +22,11 @@ import pandas as pd
 from tqdm import tqdm
 
 from behavior_id.config.loading import build_from_file
-from behavior_id.core import single_track
-from behavior_id.core.bank_recipes import maneuver_models
-from behavior_id.core.detection import DEFAULT_THRESHOLD
-from behavior_id.core.maneuver_bank import diagonal
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models import single_track
+from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD
+from behavior_id.core.tracking.bank_recipes import maneuver_models
+from behavior_id.core.tracking.maneuver_bank import diagonal
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.paper_stage1 import (
     MANEUVERS,

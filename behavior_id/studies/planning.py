@@ -2,10 +2,10 @@
 
 Four policies drive the ego of a scenario's traffic, on the same seeds:
 
-* ``mmae``: the risk-aware planner (:mod:`behavior_id.core.risk_aware_planner`) on the risk map
+* ``mmae``: the risk-aware planner (:mod:`behavior_id.core.risk.risk_aware_planner`) on the risk map
   of the MMAE behavior predictions;
 * ``constant_velocity``: the same planner on constant-velocity predictions (behavior
-  identification switched off, :attr:`~behavior_id.core.pair_risk.RiskSettings.prediction`);
+  identification switched off, :attr:`~behavior_id.core.risk.pair_risk.RiskSettings.prediction`);
 * ``idle``: highway-env's IDLE meta-action at every step;
 * ``random``: a uniformly random meta-action at every step (``action_space`` seeded from the
   episode's seed).
@@ -35,7 +35,7 @@ import pandas as pd
 from scipy import stats
 
 from behavior_id.config.loading import ConfigError
-from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies.traffic import Scenario, shapes
@@ -61,7 +61,7 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
     """Drive one episode with one policy; returns its row of ``plan_episodes.csv``."""
     from behavior_id.adapters.planner_env import BehaviorEnv
     from behavior_id.adapters.traffic_recording import env_settings
-    from behavior_id.core.risk_aware_planner import choose_action
+    from behavior_id.core.risk.risk_aware_planner import choose_action
 
     scenario = cell.scenario
     setting = scenario.lane_change[cell.setting]

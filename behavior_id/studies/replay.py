@@ -4,11 +4,11 @@
 for each road in it:
 
 1. projects every position into the road frame of its lane map;
-2. reads the truth from positions (:mod:`behavior_id.core.position_truth`): lane changes,
+2. reads the truth from positions (:mod:`behavior_id.core.truth.position_truth`): lane changes,
    bounces, aborted excursions, straight driving;
 3. runs the bank variants of the calibration through the testbed's one step path
-   (:class:`~behavior_id.core.traffic_identifier.TrafficIdentifier`), with seeded white noise
-   of ``--noise`` metres added to the positions as the simulated studies do. The tracks of a
+   (:class:`~behavior_id.core.tracking.traffic_identifier.TrafficIdentifier`), with seeded white
+   noise of ``--noise`` metres added to the positions as the simulated studies do. The tracks of a
    recording are independent, so they are stepped side by side by their age (sample ``k`` of
    every track at once), which keeps the bank's batch as wide as the number of tracks: the
    results are those of stepping them in recorded time, because no filter sees another's;
@@ -29,11 +29,11 @@ from tqdm import tqdm
 
 from behavior_id.config.calibration_file import Calibration
 from behavior_id.config.loading import ConfigError
-from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.core.position_truth import PositionTruth, position_truth
-from behavior_id.core.recording import Recording
-from behavior_id.core.tracked_bank import TrackedBank
-from behavior_id.core.traffic_identifier import TrafficIdentifier
+from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.tracking.recording import Recording
+from behavior_id.core.tracking.tracked_bank import TrackedBank
+from behavior_id.core.tracking.traffic_identifier import TrafficIdentifier
+from behavior_id.core.truth.position_truth import PositionTruth, position_truth
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.identification import ESTIMATE_COLUMNS
 from behavior_id.studies.traffic.scoring import score, summarize

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.config.loading import ConfigError, build, build_from_file, load_toml
-from behavior_id.core.maneuver_bank import ManeuverBankConfig
+from behavior_id.core.tracking.maneuver_bank import ManeuverBankConfig
 from behavior_id.runtime.atomic_io import write_csv, write_with
 from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies import planning, traffic
@@ -51,7 +51,7 @@ class SweepStudy:
         settings: Lane-change setting names; empty: each scenario's first.
         noise: Noise level names; empty: each scenario's first.
         bank: Bank parameters to sweep: ``name = [value, ...]`` for fields of
-            :class:`~behavior_id.core.maneuver_bank.ManeuverBankConfig`, crossed with each
+            :class:`~behavior_id.core.tracking.maneuver_bank.ManeuverBankConfig`, crossed with each
             other; they replace the scenario's own values.
         duration: Episode length [s]; absent: each scenario's own.
         workers: Local worker processes (the command line's ``--workers`` wins).

@@ -26,7 +26,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
-from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
 from behavior_id.runtime.cell_pool import local_pool
 from behavior_id.studies.traffic.identification import identify
 from behavior_id.studies.traffic.simulation import Episode, record

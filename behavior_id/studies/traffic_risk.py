@@ -2,8 +2,8 @@
 
 The main bank variant of :func:`behavior_id.studies.traffic.identify` calls a
 :class:`RiskRecorder` after each step. It predicts every track over the horizon
-(:mod:`behavior_id.core.prediction`), predicts the ego's candidate maneuvers with the same
-lane-target models, and assesses each (ego, other) pair (:mod:`behavior_id.core.pair_risk`).
+(:mod:`behavior_id.core.filters.prediction`), predicts the ego's candidate maneuvers with the same
+lane-target models, and assesses each (ego, other) pair (:mod:`behavior_id.core.risk.pair_risk`).
 The ego's current maneuver is read from the simulator: ``LANE_LEFT`` or ``LANE_RIGHT`` while
 it targets another lane, ``IDLE`` otherwise.
 
@@ -22,11 +22,11 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.maneuver_bank import LaneChangeShape
-from behavior_id.core.pair_risk import PairRisk, RiskAssessor, RiskSettings
-from behavior_id.core.risk_map import ACTIONS, action_of_side
-from behavior_id.core.tracked_bank import TrackedBank
+from behavior_id.core.risk.pair_risk import PairRisk, RiskAssessor, RiskSettings
+from behavior_id.core.risk.risk_map import ACTIONS, action_of_side
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
+from behavior_id.core.tracking.tracked_bank import TrackedBank
 
 EVENT_COLUMNS = ["ego_id", "other_id", "start_s", "end_s", "min_ttc_s", "max_p_collision",
                  "min_time_to_react_s", "horizon", "expectation", "at_fault", "avoidability",

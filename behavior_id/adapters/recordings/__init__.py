@@ -1,9 +1,9 @@
 """Readers of recorded trajectory data: each file becomes checked recordings.
 
 :func:`read` reads one path in one of :data:`FORMATS` into one
-:class:`~behavior_id.core.recording.Recording` per road and driving direction, each with its
-lane map in the same ISO 8855 world frame and each passed through
-:func:`~behavior_id.core.recording.check`:
+:class:`~behavior_id.core.tracking.recording.Recording` per road and driving direction, each with
+its lane map in the same ISO 8855 world frame and each passed through
+:func:`~behavior_id.core.tracking.recording.check`:
 
 * ``commonroad``: a CommonRoad scenario XML (:mod:`.commonroad_scenario`);
 * ``ngsim``: an NGSIM raw trajectory file, lane map estimated from ``Lane_ID``
@@ -30,7 +30,7 @@ from behavior_id.adapters.recordings.ngsim_trajectories import (
 )
 from behavior_id.adapters.recordings.road_frame_csv import COLUMNS, read_road_frame_csv
 from behavior_id.adapters.recordings.table_reading import first_line
-from behavior_id.core.recording import Recording
+from behavior_id.core.tracking.recording import Recording
 
 FORMATS = ("commonroad", "ngsim", "highd", "csv")
 

@@ -7,7 +7,7 @@ position = the state's ``position`` (the shape's centre). CommonRoad's world fra
 right-handed with metres, ISO 8855 already: positions are taken as they are. The files have
 no lane per row.
 
-**Lanes.** The lanelet network becomes a :class:`~behavior_id.core.lane_map.LaneMap` per
+**Lanes.** The lanelet network becomes a :class:`~behavior_id.core.roads.lane_map.LaneMap` per
 driving direction:
 
 1. *Chains.* Lanelets are chained along ``successor`` into lanes (:func:`lanelet_chains`):
@@ -34,7 +34,7 @@ driving direction:
 headings wander by one to three degrees from one segment to the next and bend at lanelet
 joints; the vehicles (smoothed NGSIM tracks) do not follow those kinks. The reference's points
 and the lanes' ``c(s)`` and ``w(s)`` are therefore smoothed by a centred moving average over
-:data:`SMOOTHING_LENGTH` = 40 m (:func:`~behavior_id.core.lane_estimation.moving_average`,
+:data:`SMOOTHING_LENGTH` = 40 m (:func:`~behavior_id.core.roads.lane_estimation.moving_average`,
 ends reflected so that a straight end stays straight), which removes the kinks' steps in a
 vehicle's lane-relative lateral position while keeping a gore's or a ramp's bend (scales of
 100 m and more). On the 11 US-101 development scenarios (282 lane-keeping tracks) the lane
@@ -59,10 +59,10 @@ import numpy as np
 
 from behavior_id.adapters.recordings.recording_assembly import assemble
 from behavior_id.adapters.recordings.table_reading import one_line
-from behavior_id.core.lane_estimation import moving_average
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.recording import Recording
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_estimation import moving_average
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.tracking.recording import Recording
 
 #: Spacing [m] of the resampled centre lines, bounds and lane stations.
 SAMPLE_SPACING = 1.0
@@ -244,7 +244,7 @@ def read_commonroad(path: str | Path) -> list[Recording]:
     Raises:
         ValueError: One line naming the file: it does not exist, is not a CommonRoad scenario
             ``commonroad-io`` can open, has no dynamic obstacle or no lanelet, or breaks a rule
-            of :func:`~behavior_id.core.recording.check` (the lane map does not cover an
+            of :func:`~behavior_id.core.tracking.recording.check` (the lane map does not cover an
             obstacle, ...).
     """
     path = Path(path)

@@ -50,9 +50,9 @@ from behavior_id.adapters.recordings.table_reading import (
     read_table,
     require_columns,
 )
-from behavior_id.core.lane_map import Lane, LaneMap
-from behavior_id.core.recording import Recording
-from behavior_id.core.reference_path import ReferencePath
+from behavior_id.core.roads.lane_map import Lane, LaneMap
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.tracking.recording import Recording
 
 TRACKS_COLUMNS = ("frame", "id", "x", "y", "width", "height", "xVelocity", "yVelocity",
                   "xAcceleration", "yAcceleration", "frontSightDistance", "backSightDistance",
@@ -128,7 +128,7 @@ def read_highd_recording(tracks_path: Path) -> list[Recording]:
         ValueError: One line naming the file: a missing companion file or column, a value
             that is not a number, a bad frame rate or lane marking, a track without
             metadata or with a driving direction other than 1 or 2, or any rule of
-            :func:`~behavior_id.core.recording.check`.
+            :func:`~behavior_id.core.tracking.recording.check`.
     """
     name = tracks_path.name
     if not tracks_path.is_file():

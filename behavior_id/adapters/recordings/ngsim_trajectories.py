@@ -28,7 +28,7 @@ track id is a string, ``"<Vehicle_ID>"`` or ``"<Vehicle_ID>#<k>"`` for the ``k``
 ``Direction`` column holds more than one value, per direction.
 
 **Lanes.** The per-row lane is ``Lane_ID`` (1 the leftmost lane). The files have no lane map;
-:func:`~behavior_id.core.lane_estimation.estimate_lane_map` estimates one from the positions
+:func:`~behavior_id.core.roads.lane_estimation.estimate_lane_map` estimates one from the positions
 and ``Lane_ID``: every id is a lane (lane id = ``Lane_ID``) whose centre follows its vehicles'
 binned median lateral position along the road and exists where they drive. On US-101 the
 auxiliary lane (6) is a lane like the others, beginning and ending where its data do; the
@@ -54,9 +54,9 @@ from behavior_id.adapters.recordings.table_reading import (
     read_table,
     require_columns,
 )
-from behavior_id.core.lane_estimation import straight_reference
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording
+from behavior_id.core.roads.lane_estimation import straight_reference
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording
 
 #: The published columns of an NGSIM trajectory file, in order.
 COLUMNS = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y",
@@ -125,8 +125,8 @@ def read_ngsim(path: str | Path) -> list[Recording]:
     Raises:
         ValueError: One line naming the file: unreadable or malformed, a missing column, a
             value that is not a number, or any rule of
-            :func:`~behavior_id.core.recording.check` (duplicated (vehicle, time), time off the
-            0.1 s grid, non-finite positions, ...).
+            :func:`~behavior_id.core.tracking.recording.check` (duplicated (vehicle, time), time off
+            the 0.1 s grid, non-finite positions, ...).
     """
     path = Path(path)
     name = path.name

@@ -1,11 +1,12 @@
-"""A checked :class:`~behavior_id.core.recording.Recording` from per-row columns of a file.
+"""A checked :class:`~behavior_id.core.tracking.recording.Recording` from per-row columns of a file.
 
 Every reader ends in :func:`assemble`: the source's track keys become track indices in the
 order in which the tracks first appear (``pandas.factorize``, by hashing, without sorting);
 rows are grouped by track with a stable sort (skipped when the file already groups them), so
 that a track's rows keep the file's order and a time that goes back within a track is reported
-by :func:`~behavior_id.core.recording.check` instead of being sorted away; the sampling time is
-the source's where it has one, else :func:`~behavior_id.core.recording.sampling_time`.
+by :func:`~behavior_id.core.tracking.recording.check` instead of being sorted away; the sampling
+time is the source's where it has one, else
+:func:`~behavior_id.core.tracking.recording.sampling_time`.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording, check, sampling_time
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording, check, sampling_time
 
 
 def track_codes(track_key: object) -> tuple[np.ndarray, np.ndarray]:
@@ -38,7 +39,7 @@ def assemble(name: str, track_key: object, t: np.ndarray, xy: np.ndarray, lanes:
 
     Raises:
         ValueError: One line starting with ``name``: no rows, no track with two samples
-            (``dt`` unknown), or any rule of :func:`~behavior_id.core.recording.check`.
+            (``dt`` unknown), or any rule of :func:`~behavior_id.core.tracking.recording.check`.
     """
     t = np.asarray(t, dtype=np.float64)
     if not len(t):

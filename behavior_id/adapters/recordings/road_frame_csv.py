@@ -4,9 +4,9 @@ A trajectory file has the columns ``track_id, t, x, y`` (seconds, metres; ``x`` 
 direction of travel, ``y`` to the left) and optionally an integer ``lane`` growing to the left;
 its lane map is a second file ``lane, centre, width`` in the same frame, read by
 :func:`read_lanes_csv` into :meth:`LaneMap.straight
-<behavior_id.core.lane_map.LaneMap.straight>` (the road frame is the world frame). Without a
+<behavior_id.core.roads.lane_map.LaneMap.straight>` (the road frame is the world frame). Without a
 lanes file the map is estimated from the ``lane`` column
-(:func:`~behavior_id.core.lane_estimation.estimate_lane_map`); without either the reader
+(:func:`~behavior_id.core.roads.lane_estimation.estimate_lane_map`); without either the reader
 asks for one. Extra columns are ignored. A track's rows must be in time order; tracks may
 interleave (a file written step by step). The sampling time is the most common time step
 within the tracks.
@@ -24,9 +24,9 @@ from behavior_id.adapters.recordings.table_reading import (
     read_table,
     require_columns,
 )
-from behavior_id.core.lane_estimation import estimate_lane_map
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.recording import Recording
+from behavior_id.core.roads.lane_estimation import estimate_lane_map
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.recording import Recording
 
 #: The columns of a road-frame trajectory file.
 COLUMNS = ("track_id", "t", "x", "y")
@@ -94,8 +94,8 @@ def read_road_frame_csv(path: str | Path, lanes: str | Path | LaneMap | None = N
         ValueError: One line naming the file and the problem: unreadable or malformed, a
             missing column, a value that is not a number, a lane that is not a whole number or
             not in the lane map, neither a lanes file nor a ``lane`` column, or any rule of
-            :func:`~behavior_id.core.recording.check` (non-finite positions, time going back
-            or repeating within a track, a lane map that does not cover the data, ...).
+            :func:`~behavior_id.core.tracking.recording.check` (non-finite positions, time going
+            back or repeating within a track, a lane map that does not cover the data, ...).
     """
     path = Path(path)
     name = path.name

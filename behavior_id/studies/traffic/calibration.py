@@ -13,7 +13,7 @@ import pandas as pd
 
 from behavior_id.config.loading import ConfigError
 from behavior_id.config.scenario import Scenario
-from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
 from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.studies.traffic.simulation import CALIBRATION_SEED0, events_of, record
 

@@ -1,9 +1,10 @@
 """Every bank variant on one recorded episode at one noise level.
 
-The episode's rows go through :class:`~behavior_id.core.traffic_identifier.TrafficIdentifier`
-one sample time after another, exactly as the online observer's do: each noise level draws its
-measurements from ``numpy.random.default_rng([seed, noise index])``, so the traffic is the same
-at every noise level and every variant sees the same measurements.
+The episode's rows go through
+:class:`~behavior_id.core.tracking.traffic_identifier.TrafficIdentifier` one sample time after
+another, exactly as the online observer's do: each noise level draws its measurements from
+``numpy.random.default_rng([seed, noise index])``, so the traffic is the same at every noise level
+and every variant sees the same measurements.
 """
 
 from __future__ import annotations
@@ -13,11 +14,11 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from behavior_id.core.lane_map import LaneMap
-from behavior_id.core.maneuver_bank import LaneChangeShape, ManeuverBankConfig
-from behavior_id.core.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.core.tracked_bank import TrackedBank
-from behavior_id.core.traffic_identifier import TrafficIdentifier
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
+from behavior_id.core.tracking.tracked_bank import TrackedBank
+from behavior_id.core.tracking.traffic_identifier import TrafficIdentifier
 
 #: Columns of a variant's estimate table.
 ESTIMATE_COLUMNS = ["step", "vehicle", "p_straight", "p_left", "p_right", "x_est", "vx_est",

@@ -12,8 +12,8 @@ from pathlib import Path
 import pandas as pd
 
 from behavior_id.config.scenario import Scenario
-from behavior_id.core.position_truth import position_truth
-from behavior_id.core.traffic_metrics import LABELS
+from behavior_id.core.scoring.traffic_metrics import LABELS
+from behavior_id.core.truth.position_truth import position_truth
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.calibration import shapes
 from behavior_id.studies.traffic.scoring import evaluate, evaluate_positions, summarize

@@ -1,8 +1,8 @@
 """Scoring one bank variant on one episode, and the summary over episodes.
 
-Detection (:mod:`behavior_id.core.traffic_metrics`): a lane change is identified at its lasting
-detection (:mod:`behavior_id.core.detection`), before the crossing or not; a false alarm is a
-rising edge of a lane-change weight above the threshold during straight driving.
+Detection (:mod:`behavior_id.core.scoring.traffic_metrics`): a lane change is identified at its
+lasting detection (:mod:`behavior_id.core.scoring.detection`), before the crossing or not; a false
+alarm is a rising edge of a lane-change weight above the threshold during straight driving.
 """
 
 from __future__ import annotations
@@ -11,14 +11,14 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.config.scenario import Scenario
-from behavior_id.core.position_truth import PositionTruth
-from behavior_id.core.traffic_metrics import (
+from behavior_id.core.scoring.traffic_metrics import (
     LABELS,
     confusion,
     event_detections,
     false_alarms,
     model_of_direction,
 )
+from behavior_id.core.truth.position_truth import PositionTruth
 
 #: Columns of a lane-change event's detection row (before the run's tags).
 DETECTION_COLUMNS = ["vehicle_id", "maneuver", "onset_s", "crossing_s", "end_s", "tracked_s",
@@ -55,7 +55,7 @@ def evaluate_positions(scenario: Scenario, truth: PositionTruth, estimates: pd.D
                        ) -> tuple[pd.DataFrame, dict[str, float], np.ndarray, pd.Series]:
     """Score one variant on one simulated episode, with the truth read from positions.
 
-    The same truth as for recordings (:mod:`behavior_id.core.position_truth`), so that every
+    The same truth as for recordings (:mod:`behavior_id.core.truth.position_truth`), so that every
     source is scored the same way; a vehicle that has crashed or backs up (the simulator says
     so) does not drive straight.
 

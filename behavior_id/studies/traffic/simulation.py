@@ -14,8 +14,8 @@ from tqdm import tqdm
 
 from behavior_id.config.loading import ConfigError
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
-from behavior_id.core.lane_change_events import lane_change_events
-from behavior_id.core.lane_map import LaneMap
+from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.truth.lane_change_events import lane_change_events
 
 #: Seeds of the calibration episodes start here, apart from the evaluation seeds.
 CALIBRATION_SEED0 = 100_000

@@ -1,0 +1,386 @@
+"""Classic Multiple Model Adaptive Estimation (MMAE) bank, batched over tracks and models.
+
+For each of ``n`` independent tracks the bank runs ``M`` maneuver filters side by side (paper
+section "Behavior identification model with multiple model filters"):
+
+1. model-specific filtering: an EKF predict and update per model (:mod:`.kalman`);
+2. model probability update, eqs (1)-(3), in log space (:func:`.mixture.update_log_weights`);
+3. combination, eqs (4)-(5) (:func:`.mixture.combine`).
+
+One :meth:`MMAEBank.step` serves every track and model with compiled loops over the flat
+``n * M`` filter axis; there is no Python loop over tracks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from behavior_id.core import argument_checks as check
+from behavior_id.core.filters.kalman import predict_kernel, update_kernel
+from behavior_id.core.filters.mixture import combine_kernel, log_weights_kernel
+from behavior_id.core.models.motion_model import N_PARAMS, MotionModel
+
+#: The maneuvers a bank's weights are reported for, in order (models are named by them).
+MANEUVERS = ("straight", "left", "right")
+
+
+@dataclass(frozen=True)
+class BankState:
+    """Per-model filter state of a bank.
+
+    Attributes:
+        x: Per-model means ``(n, M, 4)``.
+        P: Per-model covariances ``(n, M, 4, 4)``.
+        log_w: Normalised model log-weights ``(n, M)``.
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+    log_w: np.ndarray
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
+class MMAEBank:
+    """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
+
+    Args:
+        models: The ``M`` motion models, e.g. ``[ConstantVelocity(), SinusoidalLaneChange(...)]``;
+            weights are reported in this order.
+        dt: Sampling time T [s].
+        Q: Process noise covariance, ``(4, 4)`` for all models or ``(M, 4, 4)`` one per model.
+        R: Measurement noise covariance ``(2, 2)`` of the measured position [m^2].
+        x0: Initial state ``(4,)`` for every track or ``(n, 4)``, as ``(x, vx, y, vy)``.
+        P0: Initial covariance ``(4, 4)`` or ``(n, 4, 4)``.
+        weight_floor: Lower bound on every weight, ``0 <= floor < 1/M`` (0: classic MMAE).
+        n_tracks: Number of tracks (0 or more) when ``x0`` and ``P0`` are given for one track.
+
+    Raises:
+        ValueError: On a wrong shape, a non-finite value, a non-symmetric or non-PSD covariance
+            (R must be positive definite), or a floor outside its range.
+    """
+
+    def __init__(
+        self,
+        models: Sequence[MotionModel],
+        dt: float,
+        Q: np.ndarray,
+        R: np.ndarray,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        *,
+        weight_floor: float = 0.0,
+        n_tracks: int | None = None,
+    ) -> None:
+        models = tuple(models)
+        if not models or not all(isinstance(m, MotionModel) for m in models):
+            raise ValueError(f"models must be a non-empty sequence of MotionModel; got {models!r}")
+        m = len(models)
+        self.models = models
+        self.dt = check.positive_scalar("dt", dt)
+        self.weight_floor = check.real_number("weight_floor", weight_floor)
+        if not 0.0 <= self.weight_floor < 1.0 / m:
+            raise ValueError(f"weight_floor must be in [0, 1/M) = [0, {1.0 / m:.4g}); "
+                             f"got {weight_floor!r}")
+
+        Q = check.covariance("Q", check.float_array("Q", Q, [(4, 4), (m, 4, 4)]))
+        R = check.covariance("R", check.float_array("R", R, [(2, 2)]), definite=True)
+        x0 = check.finite("x0", check.float_array("x0", x0, [(4,), (-1, 4)]))
+        P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (-1, 4, 4)]))
+        if n_tracks is not None and (isinstance(n_tracks, bool)
+                                     or not isinstance(n_tracks, int | np.integer)
+                                     or n_tracks < 0):
+            raise ValueError(f"n_tracks must be a non-negative integer; got {n_tracks!r}")
+        sizes = {s for s in (x0.shape[0] if x0.ndim == 2 else None,
+                             P0.shape[0] if P0.ndim == 3 else None, n_tracks) if s is not None}
+        if len(sizes) > 1:
+            raise ValueError(f"x0, P0 and n_tracks disagree on the number of tracks: "
+                             f"x0 {x0.shape}, P0 {P0.shape}, n_tracks={n_tracks!r}")
+        n = int(sizes.pop()) if sizes else 1
+
+        self.R = R
+        self.Q = np.broadcast_to(Q, (m, 4, 4)).copy()
+        self._base_params = np.stack([model.params for model in models])
+        self._params = np.ascontiguousarray(np.broadcast_to(self._base_params, (n, m, N_PARAMS)))
+        self.state = BankState(
+            x=np.ascontiguousarray(np.broadcast_to(x0[..., None, :] if x0.ndim == 2 else x0,
+                                                   (n, m, 4))),
+            P=np.ascontiguousarray(np.broadcast_to(P0[..., None, :, :] if P0.ndim == 3 else P0,
+                                                   (n, m, 4, 4))),
+            log_w=np.full((n, m), -np.log(m)),
+        )
+        self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
+        self._refresh_buffers(np.zeros(n, dtype=bool))
+
+    # -- stepping -------------------------------------------------------------------------------
+
+    def step(self, z: np.ndarray) -> None:
+        """Advance every track by one predict and one update.
+
+        Args:
+            z: Measured positions ``(n, 2)`` as ``(x [m], y [m])`` in the road frame. A row of
+                NaN means no measurement for that track: predict only, weights unchanged.
+
+        Raises:
+            ValueError: If ``z`` has the wrong shape, contains an infinite value, or a row is
+                only partly NaN.
+        """
+        n, m = self.n_tracks, self.n_models
+        z = check.float_array("z", z, [(n, 2)])
+        if not np.isfinite(z).all():  # the detailed check only when something is off
+            missing = np.isnan(z)
+            partial = missing.any(axis=1) & ~missing.all(axis=1)
+            if partial.any() or np.isinf(z).any():
+                bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
+                raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
+                                 f"got {check.show(z[bad])}")
+        if n == 0:
+            return
+        s = self.state
+        x_prior, P_prior = self._prior  # internal scratch, never exposed
+        predict_kernel(s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4),
+                       self._params.reshape(-1, N_PARAMS), self.Q, self.dt, x_prior, P_prior)
+        # C-contiguous outputs: the kernels write through reshape views, which must not copy
+        new = BankState(x=np.empty(s.x.shape), P=np.empty(s.P.shape), log_w=np.empty((n, m)))
+        log_lik, nis = np.empty((n, m)), np.empty((n, m))
+        update_kernel(x_prior, P_prior, z, self.R[None], new.x.reshape(-1, 4),
+                      new.P.reshape(-1, 4, 4), log_lik.reshape(-1), nis.reshape(-1))
+        log_weights_kernel(s.log_w, log_lik, self.weight_floor, new.log_w)
+        x_mix, P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        combine_kernel(np.exp(new.log_w), new.x.reshape(-1, 4), new.P.reshape(-1, 4, 4),
+                       x_mix, P_mix)
+        self.state = new
+        self._log_lik, self._nis = log_lik, nis
+        self._x_mix, self._P_mix = x_mix, P_mix
+
+    # -- tracks and anchors ---------------------------------------------------------------------
+
+    def add_tracks(self, x0: np.ndarray, P0: np.ndarray) -> None:
+        """Append tracks with uniform weights and the models' own parameters.
+
+        Args:
+            x0: Initial states ``(k, 4)``.
+            P0: Initial covariance ``(4, 4)`` for all, or ``(k, 4, 4)``.
+
+        Raises:
+            ValueError: On a wrong shape, a non-finite state or an invalid covariance.
+        """
+        x0 = check.finite("x0", check.float_array("x0", x0, [(-1, 4)]))
+        k, m = x0.shape[0], self.n_models
+        P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (k, 4, 4)]))
+        s = self.state
+        self.state = BankState(
+            x=np.ascontiguousarray(np.concatenate(
+                [s.x, np.broadcast_to(x0[:, None, :], (k, m, 4))])),
+            P=np.ascontiguousarray(np.concatenate(
+                [s.P, np.broadcast_to(P0 if P0.ndim == 2 else P0[:, None], (k, m, 4, 4))])),
+            log_w=np.ascontiguousarray(np.concatenate([s.log_w, np.full((k, m), -np.log(m))])))
+        self._params = np.ascontiguousarray(np.concatenate(
+            [self._params, np.broadcast_to(self._base_params, (k, m, N_PARAMS))]))
+        self._refresh_buffers(np.concatenate([np.ones(self.n_tracks - k, bool),
+                                                 np.zeros(k, bool)]))
+
+    def keep_tracks(self, keep: np.ndarray) -> None:
+        """Keep only the tracks where ``keep`` is true (in their order).
+
+        Args:
+            keep: Boolean mask ``(n,)``.
+
+        Raises:
+            ValueError: If the mask has the wrong shape or type.
+        """
+        keep = np.asarray(keep)
+        if keep.shape != (self.n_tracks,) or keep.dtype != bool:
+            raise ValueError(f"keep must be a boolean mask of shape ({self.n_tracks},); "
+                             f"got {keep.dtype} {keep.shape}")
+        s = self.state
+        self.state = BankState(x=np.ascontiguousarray(s.x[keep]),
+                               P=np.ascontiguousarray(s.P[keep]),
+                               log_w=np.ascontiguousarray(s.log_w[keep]))
+        self._params = np.ascontiguousarray(self._params[keep])
+        self._log_lik, self._nis = self._log_lik[keep], self._nis[keep]
+        self._x_mix, self._P_mix = self._x_mix[keep], self._P_mix[keep]
+        self._prior = (np.empty((self.n_tracks * self.n_models, 4)),
+                       np.empty((self.n_tracks * self.n_models, 4, 4)))
+
+    def _refresh_buffers(self, old: np.ndarray) -> None:
+        """Resize the per-track buffers and recompute the mixture after the state changed.
+
+        Args:
+            old: Mask over the current tracks of those whose last log-likelihood and NIS are
+                kept; the others (new tracks) get NaN.
+        """
+        n, m = self.n_tracks, self.n_models
+        log_lik, nis = np.full((n, m), np.nan), np.full((n, m), np.nan)
+        log_lik[old], nis[old] = self._log_lik, self._nis
+        self._log_lik, self._nis = log_lik, nis
+        self._x_mix, self._P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        combine_kernel(np.exp(self.state.log_w), self.state.x.reshape(-1, 4),
+                       self.state.P.reshape(-1, 4, 4), self._x_mix, self._P_mix)
+        self._prior = (np.empty((n * m, 4)), np.empty((n * m, 4, 4)))
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Per-track, per-model maneuver start ``(n, M)`` [m] (unused by constant velocity)."""
+        return _readonly(self._params[:, :, 3])
+
+    def set_starts(self, starts: np.ndarray) -> None:
+        """Re-anchor the maneuvers: set each track's and model's start position.
+
+        Args:
+            starts: Start positions ``(n, M)`` [m] along the lane.
+
+        Raises:
+            ValueError: If the shape is wrong or a value is not finite.
+        """
+        starts = check.finite("starts", check.float_array(
+            "starts", starts, [(self.n_tracks, self.n_models)]))
+        self._params = self._params.copy()
+        self._params[:, :, 3] = starts
+
+    def set_lane_geometry(self, geometry: np.ndarray) -> None:
+        """Set each track's and model's lane geometry (lane-target models).
+
+        The geometry is a lane's on the road's map (:mod:`behavior_id.core.roads.lane_map`).
+
+        Args:
+            geometry: ``(n, M, 4)``: the origin lane's centre ``start`` [m], the target's offset
+                ``amplitude`` [m] from it, and the target's ``slope`` [-] and ``bend`` [1/m].
+
+        Raises:
+            ValueError: If the shape is wrong or a value is not finite.
+        """
+        geometry = check.finite("geometry", check.float_array(
+            "geometry", geometry, [(self.n_tracks, self.n_models, 4)]))
+        self._params = self._params.copy()
+        self._params[:, :, [3, 1, 7, 8]] = geometry
+
+    def set_log_weights(self, log_w: np.ndarray) -> None:
+        """Replace the model log-weights, e.g. after a maneuver hands its weight to another.
+
+        Args:
+            log_w: Log-weights ``(n, M)`` whose weights sum to one per track.
+
+        Raises:
+            ValueError: If the shape is wrong, a value is NaN or a row does not sum to one.
+        """
+        log_w = check.float_array("log_w", log_w, [(self.n_tracks, self.n_models)])
+        total = np.exp(log_w).sum(axis=1)
+        if np.isnan(log_w).any() or not np.allclose(total, 1.0, rtol=0, atol=1e-9):
+            raise ValueError(f"log_w rows must be log-weights summing to one; got sums "
+                             f"{check.show(total)}")
+        self.state = BankState(x=self.state.x, P=self.state.P, log_w=log_w.copy())
+        self._refresh_buffers(np.ones(self.n_tracks, dtype=bool))
+
+    def restart_models(self, mask: np.ndarray) -> None:
+        """Restart chosen filters from their track's combined estimate, eqs (4)-(5).
+
+        ``x_ij = x_i``, ``P_ij = P_i`` where ``mask[i, j]``; the weights are left alone. This is
+        IMM's mixing step taken for those filters only: a filter whose model was wrong for a
+        while lags the vehicle, and restarting it lets its model be judged from the best
+        estimate now.
+
+        Args:
+            mask: Boolean ``(n, M)``.
+
+        Raises:
+            ValueError: If the shape is wrong.
+        """
+        mask = np.asarray(mask)
+        if mask.shape != (self.n_tracks, self.n_models) or mask.dtype != bool:
+            raise ValueError(f"mask must be boolean of shape ({self.n_tracks}, "
+                             f"{self.n_models}); got {mask.dtype} {mask.shape}")
+        if not mask.any():
+            return
+        x, P = self.state.x.copy(), self.state.P.copy()
+        rows, cols = np.nonzero(mask)
+        x[rows, cols] = self._x_mix[rows]
+        P[rows, cols] = self._P_mix[rows]
+        self.state = BankState(x=x, P=P, log_w=self.state.log_w)
+        self._refresh_buffers(np.ones(self.n_tracks, dtype=bool))
+
+    @property
+    def model_params(self) -> np.ndarray:
+        """Packed model parameters per track and model ``(n, M, 9)``."""
+        return _readonly(self._params)
+
+    # -- reading --------------------------------------------------------------------------------
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of tracks n."""
+        return self.state.log_w.shape[0]
+
+    @property
+    def n_models(self) -> int:
+        """Number of models M."""
+        return len(self.models)
+
+    @property
+    def model_names(self) -> tuple[str, ...]:
+        """Model names, in the order of the weight columns."""
+        return tuple(model.name for model in self.models)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Model weights ``(n, M)``, in the order of ``models``."""
+        return np.exp(self.state.log_w)
+
+    @property
+    def maneuver_weights(self) -> np.ndarray:
+        """Weights per maneuver ``(n, 3)``: straight, left, right (:data:`MANEUVERS`).
+
+        Each maneuver's is the sum of its models' weights (models are named by maneuver; a
+        bank may hold two lane-keeping models, say). With one model per maneuver in that order
+        it is :attr:`weights` exactly.
+        """
+        w = self.weights
+        if self.model_names == MANEUVERS:
+            return w
+        out = np.zeros((self.n_tracks, len(MANEUVERS)))
+        for j, name in enumerate(self.model_names):
+            if name in MANEUVERS:
+                out[:, MANEUVERS.index(name)] += w[:, j]
+        return out
+
+    @property
+    def log_weights(self) -> np.ndarray:
+        """Model log-weights ``(n, M)``."""
+        return _readonly(self.state.log_w)
+
+    @property
+    def model_x(self) -> np.ndarray:
+        """Per-model state estimates ``(n, M, 4)``."""
+        return _readonly(self.state.x)
+
+    @property
+    def model_P(self) -> np.ndarray:
+        """Per-model covariances ``(n, M, 4, 4)``."""
+        return _readonly(self.state.P)
+
+    @property
+    def log_likelihood(self) -> np.ndarray:
+        """Per-model measurement log-likelihoods ``(n, M)`` of the last step (NaN if none)."""
+        return _readonly(self._log_lik)
+
+    @property
+    def nis(self) -> np.ndarray:
+        """Per-model normalised innovation squared ``(n, M)`` of the last step (NaN if none)."""
+        return _readonly(self._nis)
+
+    @property
+    def x(self) -> np.ndarray:
+        """Combined state estimate ``(n, 4)``, eq. (4)."""
+        return _readonly(self._x_mix)
+
+    @property
+    def P(self) -> np.ndarray:
+        """Combined covariance ``(n, 4, 4)``, eq. (5)."""
+        return _readonly(self._P_mix)

@@ -1,0 +1,1 @@
+"""Motion models: the state transition of each maneuver hypothesis (``MotionModel`` family)."""

@@ -1,0 +1,1 @@
+"""Risk: surrogate metrics, the taxonomy, collision probability, risk maps, pair risk, planner."""

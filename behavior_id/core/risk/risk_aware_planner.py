@@ -1,0 +1,53 @@
+"""A rule-based planner on the risk map: the lowest risk, ties broken towards progress.
+
+For each candidate action ``a`` the risk map gives its horizon class (``near_term``,
+``long_horizon`` or ``none``) and its worst probability of collision ``p_a`` over the horizon.
+The planner keeps the available actions of the least severe class (none < long_horizon <
+near_term), then those within ``tie`` of the smallest ``p_a`` among them, and of those takes the
+first in :data:`PROGRESS` order: accelerating, keeping the lane, changing lanes, braking.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from behavior_id.core.risk.risk_map import ACTIONS
+from behavior_id.core.risk.risk_taxonomy import HORIZONS
+
+#: Tie-break order, most progress first.
+PROGRESS = ("FASTER", "IDLE", "LANE_LEFT", "LANE_RIGHT", "SLOWER")
+#: Severity of each horizon class (index in :data:`HORIZONS`): none 0, long 1, near-term 2.
+SEVERITY = np.array([2, 1, 0])
+_RANK = np.array([PROGRESS.index(a) for a in ACTIONS])
+
+
+def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.ndarray,
+                  tie: float = 0.01) -> int:
+    """The planner's action, an index into :data:`ACTIONS`.
+
+    Args:
+        p_collision: Worst probability of collision per action ``(5,)``.
+        horizon: Horizon class per action ``(5,)``, indices into :data:`HORIZONS`.
+        available: 1 where the action is available ``(5,)``; at least one.
+        tie: Probabilities within ``tie`` of the least count as equal.
+
+    Raises:
+        ValueError: On a wrong shape, a probability outside [0, 1], or no available action.
+    """
+    p = np.asarray(p_collision, dtype=np.float64)
+    h = np.asarray(horizon, dtype=np.int64)
+    ok = np.asarray(available).astype(bool)
+    n = len(ACTIONS)
+    if p.shape != (n,) or h.shape != (n,) or ok.shape != (n,):
+        raise ValueError(f"p_collision, horizon and available must have shape ({n},); got "
+                         f"{p.shape}, {h.shape}, {ok.shape}")
+    if not np.all((p >= 0) & (p <= 1)):
+        raise ValueError(f"p_collision must lie in [0, 1]; got {p.tolist()}")
+    if not np.all((h >= 0) & (h < len(HORIZONS))) or not ok.any():
+        raise ValueError(f"horizon must index {HORIZONS} and some action be available; got "
+                         f"{h.tolist()}, {ok.astype(int).tolist()}")
+    severity = SEVERITY[h]
+    keep = ok & (severity == severity[ok].min())
+    keep &= p <= p[keep].min() + tie
+    candidates = np.flatnonzero(keep)
+    return int(candidates[np.argmin(_RANK[candidates])])

@@ -1,0 +1,119 @@
+"""The risk map: for each candidate maneuver of the ego, its risk against every other vehicle.
+
+This is the paper's step "analyze the possible risk of every possible behavior of the ego
+vehicle, against the possible predicted behaviors of the traffic participants". The ego's
+candidates are highway-env's meta-actions, predicted with the same motion models as everyone
+else (:mod:`behavior_id.core.models.lane_target`): keep the lane (``IDLE``), change to the left or
+right lane (``LANE_LEFT``, ``LANE_RIGHT``), accelerate (``FASTER``) and brake (``SLOWER``).
+
+For candidate ``c`` and other vehicle ``i`` with model weights ``w_ij``, the probability of
+collision at horizon time ``t`` is the mixture of rectangle probabilities
+(:mod:`.collision_probability`)
+
+    p_ci(t) = sum_j w_ij P(|d_x| <= a, |d_y| <= b),  d ~ N(mu_ij(t) - mu_c(t), S_ij(t) + S_c(t)),
+
+the probability over the horizon is ``max_t p_ci(t)`` (the largest overlap probability at one
+instant, a lower bound on that of any overlap within the horizon), and the time to conflict is
+the first ``t`` with ``p_ci(t) >= p_min`` (``inf`` if none).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from behavior_id.core.argument_checks import positive_scalar
+from behavior_id.core.filters.prediction import Prediction, propagate
+from behavior_id.core.models.lane_target import LaneTarget
+from behavior_id.core.risk.collision_probability import mixture_kernel
+
+#: highway-env's DiscreteMetaAction order.
+ACTIONS = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
+
+
+def action_of_side(side: int) -> int:
+    """Index in :data:`ACTIONS` of a vehicle's current maneuver from its target lane's side.
+
+    ``+1`` (target lane to the left) is ``LANE_LEFT``, ``-1`` is ``LANE_RIGHT``, else ``IDLE``.
+    """
+    return {1: ACTIONS.index("LANE_LEFT"), -1: ACTIONS.index("LANE_RIGHT")}.get(
+        int(side), ACTIONS.index("IDLE"))
+
+
+@dataclass(frozen=True)
+class EgoLimits:
+    """The ego's candidate maneuvers and limits.
+
+    Attributes:
+        acceleration: Acceleration of ``FASTER`` [m/s^2].
+        braking: Deceleration of ``SLOWER`` [m/s^2] (> 0).
+        max_braking: Braking limit for the time to react [m/s^2].
+        max_lateral_accel: Lateral acceleration limit for the time to react [m/s^2].
+        length: Vehicle length [m] (highway-env's 5 m).
+        width: Vehicle width [m] (highway-env's 2 m).
+    """
+
+    acceleration: float = 2.0
+    braking: float = 3.0
+    max_braking: float = 6.0
+    max_lateral_accel: float = 4.0
+    length: float = 5.0
+    width: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("acceleration", "braking", "max_braking", "max_lateral_accel", "length",
+                     "width"):
+            positive_scalar(name, getattr(self, name))
+
+
+def candidate_models(limits: EgoLimits, lane_width: float, centre: float, stiffness: float,
+                     damping: float) -> list[LaneTarget]:
+    """The ego's candidate maneuvers in :data:`ACTIONS` order, from its lane's centre [m]."""
+    def model(target: str, acceleration: float = 0.0) -> LaneTarget:
+        return LaneTarget(target, lane_width, stiffness, damping, centre, acceleration)
+
+    return [model("left"), model("straight"), model("right"),
+            model("straight", limits.acceleration), model("straight", -limits.braking)]
+
+
+def predict_candidates(ego: np.ndarray, ego_cov: np.ndarray, models: list[LaneTarget],
+                       Q: np.ndarray, step: float, steps: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Means ``(C, H, 4)`` and covariances ``(C, H, 4, 4)`` of the ego under each candidate."""
+    params = np.stack([m.params for m in models])
+    x = np.broadcast_to(np.asarray(ego, np.float64), (len(models), 4))
+    P = np.broadcast_to(np.asarray(ego_cov, np.float64), (len(models), 4, 4))
+    return propagate(x, P, params, Q, step, steps)
+
+
+def collision_probability(ego_means: np.ndarray, ego_covs: np.ndarray, others: Prediction,
+                          half_size: np.ndarray) -> np.ndarray:
+    """``p_ci(t)`` ``(C, n, H)`` of each candidate against each other vehicle (module doc).
+
+    Args:
+        ego_means, ego_covs: Candidate predictions ``(C, H, 4)``, ``(C, H, 4, 4)``.
+        others: Predictions of ``n`` vehicles with ``M`` models at the same ``H`` times.
+        half_size: Half-sums ``(a, b)`` [m] of the lengths and widths, ``(2,)``.
+    """
+    pos, pos_cov = others.positions()  # (n, M, H, 2), (n, M, H, 2, 2)
+    e_pos = np.ascontiguousarray(ego_means[..., [0, 2]])
+    e_cov = np.ascontiguousarray(ego_covs[..., [0, 2], :][..., [0, 2]])
+    a, b = (float(v) for v in np.asarray(half_size, np.float64).reshape(2))
+    for name, value in (("ego_means", e_pos), ("ego_covs", e_cov), ("others", pos),
+                        ("others' covariances", pos_cov)):
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name} must be finite")
+    out = np.empty((e_pos.shape[0], pos.shape[0], pos.shape[2]))
+    mixture_kernel(e_pos, e_cov, np.ascontiguousarray(pos), np.ascontiguousarray(pos_cov),
+                   np.ascontiguousarray(others.weights), a, b, out)
+    return out
+
+
+def time_to_conflict(p: np.ndarray, times: np.ndarray, p_min: float) -> np.ndarray:
+    """First time [s] ``(...)`` at which ``p (..., H)`` reaches ``p_min``; ``inf`` if never."""
+    if not 0.0 < p_min < 1.0:
+        raise ValueError(f"p_min must be in (0, 1); got {p_min!r}")
+    hit = np.asarray(p) >= p_min
+    first = np.argmax(hit, axis=-1)
+    return np.where(hit.any(axis=-1), np.asarray(times)[first], np.inf)

@@ -1,0 +1,1 @@
+"""Road geometry: reference paths, lane maps, and lane maps estimated from positions."""
