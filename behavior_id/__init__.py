@@ -1,6 +1,6 @@
 """behavior_id: identify and predict the maneuvers of traffic participants (MMAE)."""
 
-from behavior_id import registration
+from behavior_id.adapters.highway import registration
 from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.models.constant_velocity import ConstantVelocity
 from behavior_id.core.models.lane_change import SinusoidalLaneChange

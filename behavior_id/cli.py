@@ -67,7 +67,7 @@ def _check_env_config(path: str | Path, scenario: object) -> None:
     """Reject a highway-env scenario's unknown ``env_config`` keys now, naming the file."""
     if getattr(scenario, "simulator", "highway-env") != "highway-env":
         return
-    from behavior_id.adapters.traffic_recording import make_env
+    from behavior_id.adapters.highway.traffic_recording import make_env
 
     try:
         make_env(scenario.env, dict(scenario.env_config)).close()

@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import pandas as pd
 
-from behavior_id.adapters.highway_observer import ManeuverObserver
+from behavior_id.adapters.highway.observer import ManeuverObserver
 from behavior_id.core.risk.pair_risk import RiskSettings
 from behavior_id.core.tracking.measurement_noise import NoiseModel
 from behavior_id.runtime.atomic_io import write_csv

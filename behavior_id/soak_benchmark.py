@@ -1,6 +1,6 @@
 """Soak run: an hour of simulated highway traffic through the observer, memory sampled.
 
-One highway-v0 episode on an endless road (:mod:`behavior_id.adapters.endless_traffic`): the
+One highway-v0 episode on an endless road (:mod:`behavior_id.adapters.highway.endless_traffic`): the
 ego drives itself with IDM/MOBIL, the observer runs its banks and the risk of every pair, and
 every simulated second vehicles far from the ego are towed away and new ones spawned just
 outside the sensor's range, so tracks are born and dropped all the time. Every simulated
@@ -45,9 +45,9 @@ def run_soak(minutes: float, vehicles: int, sensor_range: float, out_dir: str | 
         ``vehicles_seen`` (ids given so far), ``removed``, ``spawned``, ``ego_crashes`` and
         ``wall_s``.
     """
-    from behavior_id.adapters.endless_traffic import make_endless, renew_traffic
-    from behavior_id.adapters.highway_observer import ManeuverObserver
-    from behavior_id.adapters.traffic_recording import ego_drives_itself, make_env
+    from behavior_id.adapters.highway.endless_traffic import make_endless, renew_traffic
+    from behavior_id.adapters.highway.observer import ManeuverObserver
+    from behavior_id.adapters.highway.traffic_recording import ego_drives_itself, make_env
     from behavior_id.core.risk.pair_risk import RiskSettings
     from behavior_id.core.tracking.measurement_noise import NoiseModel
 

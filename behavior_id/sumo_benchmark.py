@@ -67,7 +67,7 @@ def _one(vehicles: int, model: str, seconds: float, seed: int) -> dict:
     import libsumo
     import traci.constants as tc
 
-    from behavior_id.adapters.sumo_traffic import VehicleReader, running
+    from behavior_id.adapters.sumo.traffic import VehicleReader, running
     from behavior_id.config.scenario import LaneChangeSetting, SumoRoad
     from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
     from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel

@@ -11,9 +11,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import behavior_id  # noqa: F401 - registers behavior_id/*
-from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS
+from behavior_id.adapters.highway.observer import RISK_COLUMNS, TRACK_COLUMNS
+from behavior_id.adapters.highway.registration import HIGHWAY_ENVS
 from behavior_id.core.risk.risk_map import ACTIONS
-from behavior_id.registration import HIGHWAY_ENVS
 
 FAST = {"simulation_frequency": 10, "policy_frequency": 10}
 
@@ -92,7 +92,7 @@ def test_the_noise_level_does_not_change_the_traffic():
      "the risk map needs highway-env's DiscreteMetaAction with all of"),
 ])
 def test_bad_arguments_name_the_value(kwargs, match):
-    from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.adapters.highway.planner_env import BehaviorEnv
 
     with pytest.raises(ValueError, match=match):
         BehaviorEnv(**kwargs)
@@ -135,7 +135,7 @@ def test_equal_speeds_at_reset_read_no_collision_course():
 
 
 def test_risk_keywords_are_loaded_strictly_at_construction():
-    from behavior_id.adapters.planner_env import BehaviorEnv
+    from behavior_id.adapters.highway.planner_env import BehaviorEnv
     from behavior_id.core.risk.risk_map import EgoLimits
 
     with pytest.raises(ValueError, match=r"risk\.limits: unknown key 'max_brakin'"):

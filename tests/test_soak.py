@@ -6,7 +6,7 @@ import gc
 
 import numpy as np
 
-from behavior_id.adapters.traffic_recording import VehicleIds
+from behavior_id.adapters.highway.traffic_recording import VehicleIds
 from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.soak_benchmark import run_soak
 

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 import traci.constants as tc
 
-from behavior_id.adapters.sumo_intent import LaneChangeIntent
-from behavior_id.adapters.sumo_network import EDGE_LENGTH, build_network
-from behavior_id.adapters.sumo_traffic import RECORD_FIELDS, record_episode, running
+from behavior_id.adapters.sumo.intent import LaneChangeIntent
+from behavior_id.adapters.sumo.network import EDGE_LENGTH, build_network
+from behavior_id.adapters.sumo.traffic import RECORD_FIELDS, record_episode, running
 from behavior_id.config.loading import ConfigError, load_toml
 from behavior_id.config.scenario import (
     LaneChangeSetting,
@@ -106,7 +106,7 @@ def test_bent_network_keeps_lanes_parallel_along_the_bend(tmp_path):
 # -- the recording -----------------------------------------------------------------------------
 
 def test_rows_have_the_recording_fields_and_types(recorded):
-    from behavior_id.adapters.traffic_recording import TRUTH_FIELDS
+    from behavior_id.adapters.highway.traffic_recording import TRUTH_FIELDS
 
     rows, _ = recorded["SL2015"]
     assert tuple(rows) == RECORD_FIELDS

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from behavior_id.adapters.highway_observer import RISK_COLUMNS, TRACK_COLUMNS, ManeuverObserver
-from behavior_id.adapters.traffic_recording import make_env, record_episode
-from behavior_id.adapters.vehicle_classes import lane_change_vehicle
+from behavior_id.adapters.highway.observer import RISK_COLUMNS, TRACK_COLUMNS, ManeuverObserver
+from behavior_id.adapters.highway.traffic_recording import make_env, record_episode
+from behavior_id.adapters.highway.vehicle_classes import lane_change_vehicle
 from behavior_id.cli import main
 from behavior_id.config.loading import load_toml
 from behavior_id.core.risk.pair_risk import RiskSettings
@@ -61,7 +61,7 @@ def test_right_lane_change_moves_towards_minus_y(highway_rows):
 
 def test_two_way_road_shares_one_frame_and_oncoming_traffic_drives_at_negative_vx():
     """two-way-v0: lane 0 (world y = 0) carries oncoming traffic, the ego drives at y = 4."""
-    from behavior_id.adapters.highway_lanes import (
+    from behavior_id.adapters.highway.lanes import (
         direction,
         ego_velocity,
         lane_map,
@@ -314,7 +314,7 @@ def test_a_named_main_variant_must_be_among_the_variants(tmp_path, capsys):
 def test_merge_lane_map_has_the_ramp_bend_into_the_main_road():
     """merge-v0: the reference is the main road (the road frame is highway-env's (x, -y)); the
     on-ramp is one lane from y = -14.5 through the S-curve to y = -8, ending at x = 310."""
-    from behavior_id.adapters.highway_lanes import lane_map
+    from behavior_id.adapters.highway.lanes import lane_map
 
     env = gym.make("merge-v0")
     env.reset(seed=0)

@@ -116,7 +116,7 @@ SUMO_END_MARGIN = 100.0
 
 @dataclass(frozen=True)
 class SumoRoad:
-    """A SUMO road and its traffic, built at run time (:mod:`behavior_id.adapters.sumo_network`).
+    """A SUMO road and its traffic, built at run time (:mod:`behavior_id.adapters.sumo.network`).
 
     The road is one-way, its lanes parallel: ``points`` is the centre line of lane 0, SUMO's
     rightmost lane, and lane ``k`` lies ``k lane_width`` to its left (ISO 8855). That line is
@@ -195,7 +195,7 @@ ACTOR_KINDS = ("cut_in", "stopped", "parked", "oncoming")
 
 @dataclass(frozen=True)
 class Actor:
-    """A scripted vehicle (:mod:`behavior_id.adapters.scripted_actors`).
+    """A scripted vehicle (:mod:`behavior_id.adapters.highway.scripted_actors`).
 
     Attributes:
         kind: ``cut_in``, ``stopped`` (broken down in a travel lane), ``parked`` (on the

@@ -1,10 +1,10 @@
 """An episode of the risk-aware planner as an animated GIF (``behavior-id render``).
 
 The scenario's environment, configuration, scripted actors, first lane-change setting and first
-noise level run in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` with
+noise level run in a :class:`~behavior_id.adapters.highway.planner_env.BehaviorEnv` with
 ``render_mode="rgb_array"``; the MMAE-fed planner drives the ego. Every frame is highway-env's
 offscreen image with each tracked vehicle coloured by its most likely maneuver and ringed by
-its risk label (:mod:`behavior_id.adapters.frame_overlay`).
+its risk label (:mod:`behavior_id.adapters.highway.frame_overlay`).
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
         progress: Show a progress bar over the steps.
     """
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
-    from behavior_id.adapters.planner_env import BehaviorEnv
-    from behavior_id.adapters.traffic_recording import env_settings
+    from behavior_id.adapters.highway.planner_env import BehaviorEnv
+    from behavior_id.adapters.highway.traffic_recording import env_settings
     from behavior_id.core.risk.risk_aware_planner import choose_action
 
     setting = scenario.lane_change[0]

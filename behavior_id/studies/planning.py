@@ -10,7 +10,7 @@ Four policies drive the ego of a scenario's traffic, on the same seeds:
 * ``random``: a uniformly random meta-action at every step (``action_space`` seeded from the
   episode's seed).
 
-Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` built from the
+Each episode runs in a :class:`~behavior_id.adapters.highway.planner_env.BehaviorEnv` built from the
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
 Episodes run in parallel on a local process pool (:mod:`behavior_id.runtime.cell_pool`); the
@@ -59,8 +59,8 @@ class PlanCell:
 
 def run_episode(cell: PlanCell) -> dict[str, object]:
     """Drive one episode with one policy; returns its row of ``plan_episodes.csv``."""
-    from behavior_id.adapters.planner_env import BehaviorEnv
-    from behavior_id.adapters.traffic_recording import env_settings
+    from behavior_id.adapters.highway.planner_env import BehaviorEnv
+    from behavior_id.adapters.highway.traffic_recording import env_settings
     from behavior_id.core.risk.risk_aware_planner import choose_action
 
     scenario = cell.scenario

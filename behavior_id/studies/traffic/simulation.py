@@ -44,7 +44,11 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
     """Simulate and record one episode per seed, with highway-env or SUMO."""
     if scenario.simulator == "sumo":
         return _record_sumo(scenario, setting, seeds, progress)
-    from behavior_id.adapters.traffic_recording import env_settings, make_env, record_episode
+    from behavior_id.adapters.highway.traffic_recording import (
+        env_settings,
+        make_env,
+        record_episode,
+    )
 
     try:
         env = make_env(scenario.env, scenario.env_config, env_settings(scenario, setting))
@@ -63,8 +67,8 @@ def record(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
 
 def _record_sumo(scenario: Scenario, setting: LaneChangeSetting, seeds: list[int],
                  progress: bool) -> list[Episode]:
-    """SUMO episodes (:mod:`behavior_id.adapters.sumo_traffic`): the road is built anew."""
-    from behavior_id.adapters.sumo_traffic import record_episode
+    """SUMO episodes (:mod:`behavior_id.adapters.sumo.traffic`): the road is built anew."""
+    from behavior_id.adapters.sumo.traffic import record_episode
 
     out = []
     for seed in tqdm(seeds, desc=f"{scenario.scenario}/{setting.name} simulate", unit="episode",

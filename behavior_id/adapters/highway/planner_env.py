@@ -1,7 +1,7 @@
 """A planner's environment: highway-env with behaviors, predictions and the risk map observed.
 
 :class:`BehaviorEnv` is a ``gymnasium.Env`` that runs a highway-env environment under the
-:class:`~behavior_id.adapters.highway_observer.ManeuverObserver` and adds to highway-env's own
+:class:`~behavior_id.adapters.highway.observer.ManeuverObserver` and adds to highway-env's own
 observation, in a declared ``spaces.Dict``:
 
 * ``vehicles``: the ``k_nearest`` tracked vehicles, nearest first (road-frame distance to the
@@ -46,10 +46,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from behavior_id.adapters.frame_overlay import MANEUVER_COLORS, RING_COLORS, annotate
-from behavior_id.adapters.highway_observer import ManeuverObserver
-from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
-from behavior_id.adapters.traffic_recording import make_env
+from behavior_id.adapters.highway.frame_overlay import MANEUVER_COLORS, RING_COLORS, annotate
+from behavior_id.adapters.highway.observer import ManeuverObserver
+from behavior_id.adapters.highway.scripted_actors import place_actors, trigger_actors
+from behavior_id.adapters.highway.traffic_recording import make_env
 from behavior_id.config.loading import build
 from behavior_id.core.filters.prediction import predict_bank, predict_constant_velocity
 from behavior_id.core.risk.pair_risk import RiskSettings
@@ -77,7 +77,7 @@ class BehaviorEnv(gym.Env):
         settings: The testbed's highway-env settings (frequencies, vehicle class, duration),
             applied where the environment has the key.
         actors: Scripted vehicles placed at every reset and triggered as time goes on
-            (:mod:`behavior_id.adapters.scripted_actors`; a scenario's ``[[actors]]``).
+            (:mod:`behavior_id.adapters.highway.scripted_actors`; a scenario's ``[[actors]]``).
         duration: Episode length [s] after which a step is truncated; ``None`` leaves it to
             highway-env (``highway-v0`` has its own ``duration``; ``merge-v0`` ends when the
             ego crashes or passes the end of the merge, ``two-way-v0`` when it crashes).

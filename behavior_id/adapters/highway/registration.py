@@ -1,7 +1,7 @@
 """gymnasium ids of the planner environment, registered on ``import behavior_id``.
 
 ``gymnasium.make("behavior_id/highway-v0", config={...}, k_nearest=5, ...)`` builds a
-:class:`~behavior_id.adapters.planner_env.BehaviorEnv` around highway-env's ``highway-v0``;
+:class:`~behavior_id.adapters.highway.planner_env.BehaviorEnv` around highway-env's ``highway-v0``;
 likewise ``merge-v0`` and ``two-way-v0``. Only gymnasium is imported here: the environment
 module (and highway-env) load when an id is made.
 
@@ -28,5 +28,5 @@ def register_envs() -> None:
     for name in HIGHWAY_ENVS:
         env_id = f"behavior_id/{name}"
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="behavior_id.adapters.planner_env:BehaviorEnv",
+            gym.register(env_id, entry_point="behavior_id.adapters.highway.planner_env:BehaviorEnv",
                          kwargs={"env_id": name, "frequency": FREQUENCY})

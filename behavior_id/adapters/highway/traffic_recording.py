@@ -1,10 +1,10 @@
 """Observation of highway-env traffic: stable ids, world positions and lane truth.
 
 :func:`observe` reads every vehicle within the sensor range of the ego vehicle once per step,
-in the ISO 8855 world frame (:func:`~behavior_id.adapters.highway_lanes.world_iso`); it is
+in the ISO 8855 world frame (:func:`~behavior_id.adapters.highway.lanes.world_iso`); it is
 shared by the gymnasium observer (online) and :func:`record_episode` (offline, so that one
 simulated episode can feed banks at every noise level and setting). Both project the positions
-into the road frame with the road's lane map (:mod:`.highway_lanes`).
+into the road frame with the road's lane map (:mod:`behavior_id.adapters.highway.lanes`).
 """
 
 from __future__ import annotations
@@ -22,15 +22,15 @@ import highway_env  # noqa: F401 - registers the highway-env environments
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
-from behavior_id.adapters.highway_lanes import (
+from behavior_id.adapters.highway.lanes import (
     direction,
     ego_velocity,
     lane_map,
     lane_truth,
     world_iso,
 )
-from behavior_id.adapters.scripted_actors import place_actors, trigger_actors
-from behavior_id.adapters.vehicle_classes import lane_change_vehicle
+from behavior_id.adapters.highway.scripted_actors import place_actors, trigger_actors
+from behavior_id.adapters.highway.vehicle_classes import lane_change_vehicle
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.roads.lane_map import LaneMap
 

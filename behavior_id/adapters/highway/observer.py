@@ -1,11 +1,11 @@
 """A gymnasium wrapper that identifies the maneuvers of every vehicle around the ego.
 
 At every step the observer reads the vehicles within the sensor range, projects their positions
-into the ISO 8855 road frame of the road's lane map (:mod:`.highway_lanes`), and takes the
-testbed's one step path (:class:`~behavior_id.core.tracking.traffic_identifier.TrafficIdentifier`):
-measurement noise drawn from its own generator (seeded from the reset seed, never
-``env.np_random``, so the same seed gives the same traffic at every noise level), then one
-batched maneuver bank for all tracked vehicles.
+into the ISO 8855 road frame of the road's lane map (:mod:`behavior_id.adapters.highway.lanes`), and
+takes the testbed's one step path
+(:class:`~behavior_id.core.tracking.traffic_identifier.TrafficIdentifier`): measurement noise drawn
+from its own generator (seeded from the reset seed, never ``env.np_random``, so the same seed gives
+the same traffic at every noise level), then one batched maneuver bank for all tracked vehicles.
 ``info["tracks"]`` is a table with one row per tracked vehicle (:data:`TRACK_COLUMNS`): its
 stable id, its estimate in the road frame and in highway-env's world coordinates, and its
 maneuver probabilities. With ``risk`` settings, the observer also assesses the ego against every
@@ -26,8 +26,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from behavior_id.adapters.highway_lanes import ego_velocity, lane_map, lane_truth, world_iso
-from behavior_id.adapters.traffic_recording import VehicleIds, observe
+from behavior_id.adapters.highway.lanes import ego_velocity, lane_map, lane_truth, world_iso
+from behavior_id.adapters.highway.traffic_recording import VehicleIds, observe
 from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.risk.pair_risk import PairRisk, RiskAssessor, RiskSettings
 from behavior_id.core.risk.risk_map import ACTIONS, action_of_side

@@ -21,7 +21,7 @@ def lane_change_vehicle(tau_lateral: float, tau_heading: float) -> str:
         tau_heading: Time constant of the heading controller [s].
 
     Returns:
-        A path such as ``"behavior_id.adapters.vehicle_classes.IDMVehicle_lat3_head1"``.
+        A path such as ``"behavior_id.adapters.highway.vehicle_classes.IDMVehicle_lat3_head1"``.
     """
     tau_lateral = positive_scalar("tau_lateral", tau_lateral)
     tau_heading = positive_scalar("tau_heading", tau_heading)

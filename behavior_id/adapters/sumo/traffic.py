@@ -1,9 +1,10 @@
 """SUMO as a live traffic source: one recorded episode, in the testbed's recording format.
 
-:func:`record_episode` builds the road (:mod:`.sumo_network`), writes the traffic's routes,
-runs SUMO in this process through **libsumo** (:func:`running`) and records every vehicle on
-the observed stretch at every step, with the lane truth of :mod:`.sumo_intent`. The output is
-that of :func:`behavior_id.adapters.traffic_recording.record_episode` without an ego: SUMO's
+:func:`record_episode` builds the road (:mod:`behavior_id.adapters.sumo.network`), writes the
+traffic's routes, runs SUMO in this process through **libsumo** (:func:`running`) and records every
+vehicle on the observed stretch at every step, with the lane truth of
+:mod:`behavior_id.adapters.sumo.intent`. The output is that of
+:func:`behavior_id.adapters.highway.traffic_recording.record_episode` without an ego: SUMO's
 ``x``/``y`` frame is right-handed with ``y`` to the left of ``x`` (ISO 8855 already), so world
 positions are SUMO's as they are, and the road frame is the lane map's ``(s, d)``.
 
@@ -47,8 +48,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import traci.constants as tc
 
-from behavior_id.adapters.sumo_intent import LaneChangeIntent
-from behavior_id.adapters.sumo_network import SumoNetwork, build_network
+from behavior_id.adapters.sumo.intent import LaneChangeIntent
+from behavior_id.adapters.sumo.network import SumoNetwork, build_network
 from behavior_id.core.roads.lane_map import LaneMap
 
 if TYPE_CHECKING:  # the adapters take the scenario's types without importing the studies
@@ -265,9 +266,9 @@ def record_episode(scenario: Scenario, setting: LaneChangeSetting, seed: int
         ``step`` (``0 .. scenario.steps``), ``vehicle`` (stable ids ``0, 1, ...`` in order of
         first sight; ties in order of departure), ``x``, ``y`` (road frame), ``world_x``,
         ``world_y`` (ISO 8855 world = SUMO's frame), ``direction`` (+1), the lane truth
-        ``lane``, ``target``, ``side``, ``target_offset`` (:mod:`.sumo_intent`), ``speed``
-        [m/s] and ``crashed`` (SUMO reported the vehicle in a collision at that step); no ego
-        (``None``); and the road's lane map.
+        ``lane``, ``target``, ``side``, ``target_offset`` (:mod:`behavior_id.adapters.sumo.intent`),
+        ``speed`` [m/s] and ``crashed`` (SUMO reported the vehicle in a collision at that step); no
+        ego (``None``); and the road's lane map.
 
     Raises:
         ValueError: As :func:`running`, or if the scenario is not a SUMO scenario.

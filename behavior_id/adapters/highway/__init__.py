@@ -1,0 +1,1 @@
+"""highway-env and gymnasium: lanes, observed traffic, the planner environment, its ids."""
