@@ -654,23 +654,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(markdown(summary.rename(columns={"source": "setting"})), end="")
             print(f"wrote {out}/")
         elif args.command == "benchmark":
-            from behavior_id.bank_benchmark import run_benchmark
-            from behavior_id.observer_benchmark import run_observer_benchmark
+            from behavior_id.benchmarks.bank import run_benchmark
+            from behavior_id.benchmarks.observer import run_observer_benchmark
 
             out = writable_folder(args.out)
             table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
             print(table.to_string(index=False))
             table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
             print(table.to_string(index=False))
-            from behavior_id.sweep_benchmark import run_sweep_benchmark
+            from behavior_id.benchmarks.sweep import run_sweep_benchmark
 
             table = run_sweep_benchmark(args.sweep_cells, out)
             print(table.to_string(index=False))
-            from behavior_id.replay_benchmark import run_replay_benchmark
+            from behavior_id.benchmarks.replay import run_replay_benchmark
 
             table = run_replay_benchmark(args.replay_tracks, out_dir=out)
             print(table.to_string(index=False))
-            from behavior_id.sumo_benchmark import run_sumo_benchmark
+            from behavior_id.benchmarks.sumo import run_sumo_benchmark
 
             table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
             print(table.to_string(index=False))
@@ -692,7 +692,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
             print(f"{'rewrote' if changed else 'up to date'}{': ' + names if changed else ''}")
         elif args.command == "soak":
-            from behavior_id.soak_benchmark import run_soak
+            from behavior_id.benchmarks.soak import run_soak
 
             if not args.sensor_range > 0:
                 raise ConfigError(f"--sensor-range must be > 0; got {args.sensor_range!r}")

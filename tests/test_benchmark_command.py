@@ -1,5 +1,8 @@
 """The benchmark command writes its tables (the timings themselves are not asserted)."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pandas as pd
 
@@ -51,3 +54,19 @@ def test_benchmark_writes_both_tables(tmp_path):
     assert (replay["vehicle_steps"] == 20 * 600).all()
     sumo = pd.read_csv(tmp_path / "sumo_benchmark.csv")
     assert set(sumo["vehicles"]) == {10} and (sumo.filter(like="real_time").to_numpy() > 0).all()
+
+
+WITHOUT_FILTERPY = ("import sys; sys.modules['filterpy'] = None; "
+                    "from behavior_id.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+def test_benchmark_without_filterpy_says_so_in_one_line(tmp_path):
+    out = tmp_path / "bench"
+    done = subprocess.run([sys.executable, "-c", WITHOUT_FILTERPY, "benchmark", "--out",
+                           str(out)], capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr.splitlines() == [
+        'behavior-id: error: the benchmark times a filterpy loop, and filterpy is not '
+        'installed (pip install -e ".[bench]")']
+    assert not out.exists()

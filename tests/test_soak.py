@@ -7,8 +7,8 @@ import gc
 import numpy as np
 
 from behavior_id.adapters.highway.traffic_recording import VehicleIds
+from behavior_id.benchmarks.soak import run_soak
 from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
-from behavior_id.soak_benchmark import run_soak
 
 
 class Car:

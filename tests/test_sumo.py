@@ -12,6 +12,7 @@ import traci.constants as tc
 from behavior_id.adapters.sumo.intent import LaneChangeIntent
 from behavior_id.adapters.sumo.network import EDGE_LENGTH, build_network
 from behavior_id.adapters.sumo.traffic import RECORD_FIELDS, record_episode, running
+from behavior_id.benchmarks.sumo import run_sumo_benchmark
 from behavior_id.config.loading import ConfigError, load_toml
 from behavior_id.config.scenario import (
     LaneChangeSetting,
@@ -22,7 +23,6 @@ from behavior_id.config.scenario import (
 )
 from behavior_id.core.roads.reference_path import ReferencePath
 from behavior_id.core.truth.lane_change_events import lane_change_events
-from behavior_id.sumo_benchmark import run_sumo_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 WIDTH = 3.5

@@ -95,7 +95,7 @@ def write_routes(path: Path, road: SumoRoad, setting: LaneChangeSetting,
         end: When the inflow stops [s].
         prefill: Vehicles also placed on the road at the start, spread along every edge in
             proportion to its length, each at a random free position (for a steady count
-            from the first step; :mod:`behavior_id.sumo_benchmark`).
+            from the first step; :mod:`behavior_id.benchmarks.sumo`).
     """
     attributes = " ".join(f"{k}={quoteattr(v)}" for k, v in
                           vtype_attributes(setting, road.vtype).items())

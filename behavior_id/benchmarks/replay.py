@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from behavior_id.benchmarks.sumo import cpu_model
 from behavior_id.runtime.atomic_io import write_csv
-from behavior_id.sumo_benchmark import cpu_model
 
 #: The lanes of the synthetic road.
 CENTRES, WIDTH = (0.0, 3.5, 7.0, 10.5), 3.5

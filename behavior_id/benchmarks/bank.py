@@ -4,8 +4,11 @@ One vehicle-step is one track advanced by all M filters (predict and update), th
 and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
 on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
 timed as the best of several repeats. The batched IMM (:mod:`behavior_id.core.filters.imm`, its
-mixing in numpy before the same kernels) is timed in the same run, so MMAE's cost against IMM's is a
-ratio too.
+mixing in numpy before the same kernels) is timed in the same run, so MMAE's cost against
+IMM's is a ratio too.
+
+filterpy is an optional dependency (the ``bench`` and ``test`` extras); without it the
+benchmark stops at once with one line (exit code 2) that says how to install it.
 
 The filterpy loop costs the same per track whatever n is (its filters are independent Python
 objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks.
@@ -20,7 +23,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from filterpy.kalman import KalmanFilter, MMAEFilterBank
+
+from behavior_id.config.loading import ConfigError
+
+try:
+    from filterpy.kalman import KalmanFilter, MMAEFilterBank
+except ModuleNotFoundError as error:
+    raise ConfigError("the benchmark times a filterpy loop, and filterpy is not installed "
+                      "(pip install -e \".[bench]\")") from error
 
 from behavior_id.core.filters.imm import IMMBank, transition_matrix
 from behavior_id.core.filters.kalman import predict_kernel, update_kernel
@@ -200,7 +210,7 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
                      "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
                      "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps)})
-    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+    from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
     table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")

@@ -81,7 +81,7 @@ def run_observer_benchmark(vehicles: Sequence[int], steps: int, out_dir: str | P
                         for name in envs}})
         for env in envs.values():
             env.close()
-    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+    from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
     table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "observer_overhead.csv")

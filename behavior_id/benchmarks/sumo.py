@@ -18,7 +18,7 @@ kernels compile), ``seconds`` are timed step by step, on the same traffic:
 * **the observer**: every vehicle's world position into the road frame
   (``LaneMap.to_road``), then :meth:`TrafficIdentifier.step` with the main ``lane_target``
   bank and 5 cm white noise, every vehicle on the road being in view (as
-  :mod:`behavior_id.observer_benchmark` does for highway-env).
+  :mod:`behavior_id.benchmarks.observer` does for highway-env).
 
 Each row reports both as a ratio to real time (simulated seconds / wall seconds), with the
 machine's CPU model and core count.

@@ -63,7 +63,7 @@ def run_sweep_benchmark(n: int, out_dir: str | Path) -> pd.DataFrame:
              **dict(zip(("peak_rss_mib", "worker_peak_rss_mib"),
                         peak_rss_mib(time_sweep, n, workers, children=True), strict=True))}
             for workers, t in seconds.items()]
-    from behavior_id.sumo_benchmark import cpu_model  # the machine, beside every figure
+    from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
     table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "sweep_speedup.csv")

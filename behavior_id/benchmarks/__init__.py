@@ -1,0 +1,1 @@
+"""Benchmarks of ``behavior-id benchmark`` and ``soak``: throughput, overhead, memory, real time."""
