@@ -29,14 +29,8 @@ INTERRUPTED = 130
 
 
 def _studies() -> dict:
-    from behavior_id.studies import (
-        asymmetry,
-        cross_source,
-        mmae_vs_imm,
-        paper_stage1,
-        paper_stage2,
-        sweep,
-    )
+    from behavior_id.studies import cross_source, sweep
+    from behavior_id.studies.synthetic import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2
 
     return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
             "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm, "sweep": sweep,

@@ -10,7 +10,7 @@ import pytest
 
 from behavior_id.config.loading import load_toml
 from behavior_id.core.models.lane_change import SinusoidalLaneChange
-from behavior_id.studies import asymmetry
+from behavior_id.studies.synthetic import asymmetry
 
 ROOT = Path(__file__).resolve().parents[1]
 

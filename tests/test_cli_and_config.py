@@ -98,7 +98,7 @@ def test_bad_seeds_argument_exits_2(capsys):
 
 def test_shipped_experiment_file_loads():
     from behavior_id.config.loading import load_toml
-    from behavior_id.studies import paper_stage1
+    from behavior_id.studies.synthetic import paper_stage1
 
     study = paper_stage1.load(STAGE1, load_toml(STAGE1))
     assert study.cases[0].name == "baseline"

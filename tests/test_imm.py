@@ -101,7 +101,7 @@ def test_comparison_study_runs_every_estimator_on_the_same_cells(tmp_path):
     from pathlib import Path
 
     from behavior_id.config.loading import load_toml
-    from behavior_id.studies import mmae_vs_imm
+    from behavior_id.studies.synthetic import mmae_vs_imm
 
     path = Path(__file__).resolve().parents[1] / "experiments" / "mmae_vs_imm.toml"
     study = mmae_vs_imm.load(path, load_toml(path))
@@ -119,7 +119,7 @@ def test_the_traffic_comparison_sets_each_variant_in_its_column(tmp_path):
     import pytest
 
     from behavior_id.config.loading import ConfigError
-    from behavior_id.studies import mmae_vs_imm
+    from behavior_id.studies.synthetic import mmae_vs_imm
 
     rows = []
     for noise in ("white_5cm", "white_20cm"):

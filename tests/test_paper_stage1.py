@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from behavior_id.cli import main
-from behavior_id.studies.paper_stage1 import SUMMARY_COLUMNS
+from behavior_id.studies.synthetic.study_loop import SUMMARY_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 STAGE1 = ROOT / "experiments" / "paper_stage1.toml"

@@ -14,7 +14,7 @@ from vehiclemodels.vehicle_dynamics_ks import vehicle_dynamics_ks
 
 from behavior_id.config.loading import load_toml
 from behavior_id.core.models import single_track
-from behavior_id.studies import paper_stage1, paper_stage2
+from behavior_id.studies.synthetic import paper_stage2, study_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,7 +69,7 @@ def test_stage2_writes_the_stage1_columns_deterministically(tmp_path):
     study = paper_stage2.load(path, load_toml(path))
     a = paper_stage2.run(study, tmp_path / "a", seeds=3, progress=False)
     paper_stage2.run(study, tmp_path / "b", seeds=3, progress=False)
-    assert list(a.columns) == paper_stage1.SUMMARY_COLUMNS
+    assert list(a.columns) == study_loop.SUMMARY_COLUMNS
     assert (tmp_path / "a" / "summary.csv").read_bytes() == (
         tmp_path / "b" / "summary.csv").read_bytes()
     runs = pd.read_csv(tmp_path / "a" / "detection_times.csv")

@@ -12,31 +12,26 @@ cells, not from the draws.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from behavior_id.config.loading import ConfigError, build_from_file
-from behavior_id.core.filters.mmae_bank import MMAEBank
-from behavior_id.core.models.lane_change import JACOBIANS
-from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD, detection_time, first_argmax_time
+from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD
 from behavior_id.core.tracking.bank_recipes import maneuver_models
-from behavior_id.core.tracking.maneuver_bank import diagonal
 from behavior_id.core.truth.synthetic_truth import measure, simulate
-from behavior_id.runtime.atomic_io import write_csv
-from behavior_id.study_figures import plot_summary, plot_weights
-
-MANEUVERS = ("straight", "left", "right")
-#: Builds an estimator (an MMAEBank or a subclass) from ``(models, dt, Q, R, x0, P0)``.
-BankFactory = Callable[..., MMAEBank]
-SUMMARY_COLUMNS = ["case", "maneuver", "runs", "identified_pct", "median_s", "p10_s", "p90_s",
-                   "first_argmax_median_s", "majority_median_s"]
-#: The threshold of the ``majority`` columns: the true weight holds a lasting majority.
-MAJORITY = 0.5
+from behavior_id.studies.synthetic.study_loop import (
+    MANEUVERS,
+    BankFactory,
+    bank_factory,
+    check_noise,
+    check_study,
+    identify,
+    noise_matrices,
+    run_study,
+)
 
 
 @dataclass(frozen=True)
@@ -61,16 +56,13 @@ class NoiseCase:
     dt: float | None = None
 
     def __post_init__(self) -> None:
-        diagonal("Q", self.Q, 4)
-        if np.any(np.diag(diagonal("R", self.R, 2)) <= 0):
-            raise ValueError(f"R must be > 0; got {self.R!r}")
-        diagonal("P0", self.P0, 4)
+        check_noise(self)
         if self.dt is not None and not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be > 0; got {self.dt!r}")
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(Q (4, 4), R (2, 2), P0 (4, 4))``."""
-        return diagonal("Q", self.Q, 4), diagonal("R", self.R, 2), diagonal("P0", self.P0, 4)
+        return noise_matrices(self)
 
 
 @dataclass(frozen=True)
@@ -127,31 +119,6 @@ class Stage1Study:
         check_study(self)
 
 
-def check_study(study: object) -> None:
-    """Checks shared by the synthetic studies: seeds, threshold, maneuvers, Jacobian, cases.
-
-    Raises:
-        ValueError: Naming the first bad field and its value.
-    """
-    if study.seeds < 1:
-        raise ValueError(f"seeds must be >= 1; got {study.seeds!r}")
-    if not 0 < study.threshold < 1:
-        raise ValueError(f"threshold must be in (0, 1); got {study.threshold!r}")
-    for maneuver in study.maneuvers:
-        if maneuver not in MANEUVERS:
-            raise ValueError(f"maneuvers: unknown maneuver {maneuver!r} "
-                             f"(known: {', '.join(MANEUVERS)})")
-    if study.jacobian_form not in JACOBIANS:
-        raise ValueError(f"jacobian_form must be one of {JACOBIANS}; "
-                         f"got {study.jacobian_form!r}")
-    names = [case.name for case in study.cases]
-    if not names or len(set(names)) != len(names):
-        raise ValueError(f"cases must be non-empty with unique names; got {names!r}")
-    for name in study.figure_cases:
-        if name not in names:
-            raise ValueError(f"figure_cases: unknown case {name!r} (cases: {names})")
-
-
 def load(path: str | Path, data: dict) -> Stage1Study:
     """Build the study from a parsed experiment file, rejecting unknown keys."""
     return build_from_file(Stage1Study, path, data)
@@ -201,66 +168,10 @@ def run_cell(study: Stage1Study, case: NoiseCase, maneuver: str, seeds: int,
     else:
         over = truth[:, :, 0] - study.x0[0] > study.length
         end = np.where(over.any(axis=1), times[np.argmax(over, axis=1)], times[-1])
-    make = make_bank or (lambda *args: MMAEBank(*args, weight_floor=study.weight_floor))
+    make = bank_factory(study, make_bank)
     weights, rows = identify(make(bank_models, dt, Q, R, x0, P0), z, times, truth_index, end,
                              study.threshold, truth)
     return times, weights, rows.assign(case=case.name, maneuver=maneuver)
-
-
-RUN_COLUMNS = ["case", "maneuver", "seed", "detected", "detection_s", "first_argmax_s",
-               "majority_s", "final_weight"]
-
-
-def identify(bank: MMAEBank, z: np.ndarray, times: np.ndarray, truth_index: int,
-             end: np.ndarray, threshold: float, truth: np.ndarray
-             ) -> tuple[np.ndarray, pd.DataFrame]:
-    """Step a bank of ``n`` runs through measurements ``z (n, T, 2)`` and score each run.
-
-    The maneuver starts at t = 0 and ends at ``end (n,)`` [s].
-
-    Returns:
-        Weight histories ``(n, T + 1, M)`` and one row per run: ``seed``, ``detected``,
-        ``detection_s``, ``first_argmax_s``, ``majority_s``, ``final_weight``, and
-        ``position_rmse_m``, the RMSE of the combined position estimate against ``truth``
-        ``(n, T + 1, 4)`` over the ``T`` steps.
-    """
-    n, steps = z.shape[:2]
-    weights = np.empty((n, steps + 1, bank.n_models))
-    weights[:, 0] = bank.weights
-    squared = np.zeros(n)
-    for k in range(steps):
-        bank.step(z[:, k])
-        weights[:, k + 1] = bank.weights
-        squared += np.sum((bank.x[:, [0, 2]] - truth[:, k + 1, [0, 2]]) ** 2, axis=1)
-    detected = detection_time(times, weights, truth_index, 0.0, end, threshold)
-    first = first_argmax_time(times, weights, truth_index, 0.0, end)
-    majority = detection_time(times, weights, truth_index, 0.0, end, MAJORITY)
-    rows = pd.DataFrame({
-        "seed": np.arange(n), "detected": np.isfinite(detected),
-        "detection_s": np.round(detected, 9), "first_argmax_s": np.round(first, 9),
-        "majority_s": np.round(majority, 9), "final_weight": weights[:, -1, truth_index],
-        "position_rmse_m": np.sqrt(squared / steps),
-    })
-    return weights, rows
-
-
-def summarize(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per (case, maneuver): share identified and latency quantiles of the identified."""
-    def cell(group: pd.DataFrame) -> pd.Series:
-        t = group.loc[group["detected"], "detection_s"]
-        quantiles = np.percentile(t, [50, 10, 90]) if len(t) else [np.nan] * 3
-        return pd.Series({
-            "runs": len(group), "identified_pct": 100.0 * group["detected"].mean(),
-            "median_s": quantiles[0], "p10_s": quantiles[1], "p90_s": quantiles[2],
-            "first_argmax_median_s": group["first_argmax_s"].median(),
-            "majority_median_s": group["majority_s"].median(),
-        })
-    order = runs[["case", "maneuver"]].drop_duplicates()
-    table = [{"case": c, "maneuver": m, **cell(runs[(runs.case == c) & (runs.maneuver == m)])}
-             for c, m in order.itertuples(index=False)]
-    out = pd.DataFrame(table, columns=SUMMARY_COLUMNS)
-    out["runs"] = out["runs"].astype(int)
-    return out
 
 
 def run(study: Stage1Study, out_dir: str | Path, *, seeds: int | None = None,
@@ -279,23 +190,11 @@ def run(study: Stage1Study, out_dir: str | Path, *, seeds: int | None = None,
     Returns:
         The summary table.
     """
-    out = Path(out_dir)
     seeds = study.seeds if seeds is None else seeds
-    cells = [(case, maneuver) for case in study.cases for maneuver in study.maneuvers]
-    tables = []
-    for case, maneuver in tqdm(cells, desc="paper_stage1", unit="cell", disable=not progress):
-        times, weights, rows = run_cell(study, case, maneuver, seeds)
-        tables.append(rows)
-        if case.name in study.figure_cases:
-            title = (f"paper stage 1, case {case.name}: {maneuver} "
-                     f"(Q={case.Q}, R={case.R}, P0={case.P0})")
-            plot_weights(times, weights, [m.name for m in models(study)], title,
-                         out / f"weights_{case.name}_{maneuver}.png",
-                         marks={"detected (run 0)": rows["detection_s"].iloc[0]})
-    runs = pd.concat(tables, ignore_index=True)
-    summary = summarize(runs)
-    write_csv(runs[RUN_COLUMNS], out / "detection_times.csv")
-    write_csv(summary, out / "summary.csv")
-    plot_summary(summary, out / "summary.png",
-                 f"paper stage 1: {seeds} runs per cell, threshold {study.threshold}")
-    return summary
+    names = [m.name for m in models(study)]
+    return run_study(
+        study, out_dir, seeds, progress, name="paper_stage1", run_cell=run_cell,
+        model_names=lambda case: names,
+        figure_title=lambda case, maneuver: (f"paper stage 1, case {case.name}: {maneuver} "
+                                             f"(Q={case.Q}, R={case.R}, P0={case.P0})"),
+        summary_title=f"paper stage 1: {seeds} runs per cell, threshold {study.threshold}")

@@ -34,7 +34,7 @@ from tqdm import tqdm
 from behavior_id.config.loading import build_from_file
 from behavior_id.core.models.lane_change import JACOBIANS
 from behavior_id.runtime.atomic_io import write_csv, write_text
-from behavior_id.studies.paper_stage1 import NoiseCase, Stage1Study, run_cell
+from behavior_id.studies.synthetic.paper_stage1 import NoiseCase, Stage1Study, run_cell
 
 DRAWS = ("common", "mirrored")
 COLUMNS = ["case", "jacobian", "draws", "dt", "left_identified_pct", "right_identified_pct",

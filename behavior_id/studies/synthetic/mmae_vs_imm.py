@@ -98,7 +98,7 @@ def factories(study: ComparisonStudy) -> dict[str, Callable[..., MMAEBank]]:
 
 
 def _cells(study: ComparisonStudy) -> list[tuple[str, object, object, object]]:
-    from behavior_id.studies import paper_stage1, paper_stage2
+    from behavior_id.studies.synthetic import paper_stage1, paper_stage2
 
     out = []
     for stage, module, path, names in (("stage1", paper_stage1, study.stage1,

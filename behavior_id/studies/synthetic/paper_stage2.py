@@ -19,24 +19,22 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from behavior_id.config.loading import build_from_file
-from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.models import single_track
 from behavior_id.core.scoring.detection import DEFAULT_THRESHOLD
 from behavior_id.core.tracking.bank_recipes import maneuver_models
-from behavior_id.core.tracking.maneuver_bank import diagonal
-from behavior_id.runtime.atomic_io import write_csv, write_text
-from behavior_id.studies.paper_stage1 import (
+from behavior_id.runtime.atomic_io import write_text
+from behavior_id.studies.synthetic.study_loop import (
     MANEUVERS,
-    RUN_COLUMNS,
     BankFactory,
+    bank_factory,
+    check_noise,
     check_study,
     identify,
-    summarize,
+    noise_matrices,
+    run_study,
 )
-from behavior_id.study_figures import plot_summary, plot_weights
 
 NOISE_KINDS = ("white", "brownian")
 
@@ -64,10 +62,7 @@ class Stage2Case:
     start: float | None = None
 
     def __post_init__(self) -> None:
-        diagonal("Q", self.Q, 4)
-        if np.any(np.diag(diagonal("R", self.R, 2)) <= 0):
-            raise ValueError(f"R must be > 0; got {self.R!r}")
-        diagonal("P0", self.P0, 4)
+        check_noise(self)
         if self.noise not in NOISE_KINDS:
             raise ValueError(f"noise must be one of {NOISE_KINDS}; got {self.noise!r}")
         if self.start is not None and not np.isfinite(self.start):
@@ -149,8 +144,7 @@ def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int,
     Returns:
         The sample times ``(T,)``, weight histories ``(seeds, T, 3)`` and one row per run.
     """
-    Q, R, P0 = (diagonal(name, getattr(case, name), k) for name, k in
-                (("Q", 4), ("R", 2), ("P0", 4)))
+    Q, R, P0 = noise_matrices(case)
     truth = single_track.simulate(maneuver, study.speed, study.period, study.lane_width,
                                   study.duration, study.dt)
     steps = len(truth) - 1
@@ -165,7 +159,7 @@ def run_cell(study: Stage2Study, case: Stage2Case, maneuver: str, seeds: int,
     times = study.dt * np.arange(steps + 1)
     # a lane change ends with its steering input; straight driving with the run
     end = np.full(seeds, times[-1] if maneuver == "straight" else min(study.period, times[-1]))
-    make = make_bank or (lambda *args: MMAEBank(*args, weight_floor=study.weight_floor))
+    make = bank_factory(study, make_bank)
     weights, rows = identify(make(bank_models, study.dt, Q, R, x0, P0), z, times, truth_index,
                              end, study.threshold, np.broadcast_to(truth, (seeds, *truth.shape)))
     return times, weights, rows.assign(case=case.name, maneuver=maneuver)
@@ -195,29 +189,20 @@ def run(study: Stage2Study, out_dir: str | Path, *, seeds: int | None = None,
         progress: bool = True) -> pd.DataFrame:
     """Run the case table and write its tables and figures into ``out_dir``.
 
-    Writes ``detection_times.csv``, ``summary.csv`` (the stage 1 columns) and ``summary.md``,
-    ``summary.png`` and,
-    for each of ``figure_cases``, ``weights_<case>_<maneuver>.png``.
+    Writes ``detection_times.csv``, ``summary.csv`` (the stage 1 columns), ``summary.md``,
+    ``summary.png`` and, for each of ``figure_cases``, ``weights_<case>_<maneuver>.png``.
     """
-    out = Path(out_dir)
     seeds = study.seeds if seeds is None else seeds
-    cells = [(case, maneuver) for case in study.cases for maneuver in study.maneuvers]
-    tables = []
-    for case, maneuver in tqdm(cells, desc="paper_stage2", unit="cell", disable=not progress):
-        times, weights, rows = run_cell(study, case, maneuver, seeds)
-        tables.append(rows)
-        if case.name in study.figure_cases:
-            start = study.start if case.start is None else case.start
-            title = (f"paper stage 2 (single-track truth), {case.name}: {maneuver}\n"
-                     f"Q={case.Q}, R={case.R}, {case.noise} noise, models from x = {start} m")
-            plot_weights(times, weights, [m.name for m in models(study, case)], title,
-                         out / f"weights_{case.name}_{maneuver}.png",
-                         marks={"detected (run 0)": rows["detection_s"].iloc[0]})
-    runs = pd.concat(tables, ignore_index=True)
-    summary = summarize(runs)
-    write_csv(runs[RUN_COLUMNS], out / "detection_times.csv")
-    write_csv(summary, out / "summary.csv")
-    write_text(markdown(study, summary), out / "summary.md")
-    plot_summary(summary, out / "summary.png",
-                 f"paper stage 2: {seeds} runs per cell, threshold {study.threshold}")
+
+    def figure_title(case: Stage2Case, maneuver: str) -> str:
+        start = study.start if case.start is None else case.start
+        return (f"paper stage 2 (single-track truth), {case.name}: {maneuver}\n"
+                f"Q={case.Q}, R={case.R}, {case.noise} noise, models from x = {start} m")
+
+    summary = run_study(
+        study, out_dir, seeds, progress, name="paper_stage2", run_cell=run_cell,
+        model_names=lambda case: [m.name for m in models(study, case)],
+        figure_title=figure_title,
+        summary_title=f"paper stage 2: {seeds} runs per cell, threshold {study.threshold}")
+    write_text(markdown(study, summary), Path(out_dir) / "summary.md")
     return summary
