@@ -98,7 +98,7 @@ def replay_file(paths: Sequence[Path], fmt: str | None, lanes: Path | None, nois
                 tracks: bool = True):
     """Read recordings (and a calibration), then replay them into ``out``; see ``replay``."""
     from behavior_id.config import calibration_file
-    from behavior_id.studies.replay import replay
+    from behavior_id.studies.traffic.replay import replay
 
     settings = (calibration_file.load(calibration) if calibration is not None
                 else calibration_file.Calibration())
@@ -112,7 +112,7 @@ def calibrate_recordings(paths: Sequence[Path], fmt: str | None, lanes: Path | N
                          base: Path | None, out: Path):
     """Calibrate the lane-target models on recordings and write the calibration file."""
     from behavior_id.config import calibration_file
-    from behavior_id.studies.lateral_calibration import calibration_of
+    from behavior_id.studies.traffic.lateral_calibration import calibration_of
 
     settings = calibration_file.load(base) if base is not None else None
     recordings = read_recordings(paths, fmt, lanes)

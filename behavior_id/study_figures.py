@@ -182,7 +182,7 @@ def plot_traffic(out_dir: str | Path, title: str, variant: str) -> list[Path]:
 
 def plot_replay(out_dir: str | Path, tracks: pd.DataFrame, events: pd.DataFrame,
                 detections: pd.DataFrame, variant: str, title: str) -> list[Path]:
-    """Figures of a replay (:mod:`behavior_id.studies.replay`).
+    """Figures of a replay (:mod:`behavior_id.studies.traffic.replay`).
 
     ``lane_change_weights.png``: the estimated lateral position and the weights of
     ``variant`` for the longest-tracked lane change, with its onset, crossing, end and

@@ -90,7 +90,7 @@ def test_bounds_keep_a_ramp_lane_change_a_steer_towards_the_new_lane():
     """SUMO LC2013's lane change: constant lateral speed 0.7 m/s over 5 s, no pull to the
     centre. Unbounded, the fit reads it as almost no stiffness; the lane-change bounds keep
     the model one that turns towards the new lane within a lane change's time."""
-    from behavior_id.studies.lateral_calibration import CHANGE_BOUNDS
+    from behavior_id.studies.traffic.lateral_calibration import CHANGE_BOUNDS
 
     rng = np.random.default_rng(3)
     dt, width, duration = 0.1, 3.5, 5.0

@@ -13,7 +13,7 @@ import pytest
 from behavior_id.config.calibration_file import Calibration
 from behavior_id.core.roads.lane_map import LaneMap
 from behavior_id.core.tracking.recording import Recording
-from behavior_id.studies.replay import full_grid, replay
+from behavior_id.studies.traffic.replay import full_grid, replay
 
 DATA = Path(__file__).resolve().parent / "data"
 I80 = DATA / "ngsim_i80" / "i80_dev_road_frame.csv.gz"

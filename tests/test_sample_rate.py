@@ -12,7 +12,7 @@ import pandas as pd
 from behavior_id.config.calibration_file import Calibration
 from behavior_id.core.roads.lane_map import LaneMap
 from behavior_id.core.tracking.recording import Recording, check
-from behavior_id.studies.replay import replay
+from behavior_id.studies.traffic.replay import replay
 
 WIDTH = 3.6
 LANES = LaneMap.straight([0.0, WIDTH, 2 * WIDTH], WIDTH)

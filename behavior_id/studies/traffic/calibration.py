@@ -33,13 +33,17 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
     ``calibration_seeds`` episodes are simulated per setting. Their completed (not aborted)
     lane changes, by the simulator's intent, are measured from onset to end: the median
     longitudinal distance is the sinusoidal banks' L. The lane-target models' gains and noises
-    come from a maximum-likelihood fit (:mod:`behavior_id.studies.lateral_calibration`) of the
-    lane-keeping and lane-change stretches that the positions show, as for any recording.
+    come from a maximum-likelihood fit (:mod:`behavior_id.studies.traffic.lateral_calibration`) of
+    the lane-keeping and lane-change stretches that the positions show, as for any recording.
 
     Raises:
         ConfigError: If a setting's episodes hold too few lane changes to fit.
     """
-    from behavior_id.studies.lateral_calibration import MIN_LANE_CHANGES, fit_segments, segments_of
+    from behavior_id.studies.traffic.lateral_calibration import (
+        MIN_LANE_CHANGES,
+        fit_segments,
+        segments_of,
+    )
 
     seeds = [CALIBRATION_SEED0 + i for i in range(scenario.calibration_seeds)]
     table = []

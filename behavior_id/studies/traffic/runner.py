@@ -16,9 +16,9 @@ from behavior_id.core.scoring.traffic_metrics import LABELS
 from behavior_id.core.truth.position_truth import position_truth
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.calibration import shapes
+from behavior_id.studies.traffic.risk import summarize_risk
 from behavior_id.studies.traffic.scoring import evaluate, evaluate_positions, summarize
 from behavior_id.studies.traffic.simulation import events_of
-from behavior_id.studies.traffic_risk import summarize_risk
 from behavior_id.study_figures import plot_traffic
 from behavior_id.summary_table import markdown, risk_markdown
 
@@ -40,12 +40,12 @@ def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
         seeds: Override of the number of seeds.
         progress: Show progress bars.
         workers: Local worker processes for the episodes (the same bytes with any number;
-            :mod:`behavior_id.studies.traffic_cells`).
+            :mod:`behavior_id.studies.traffic.cells`).
 
     Returns:
         The summary table.
     """
-    from behavior_id.studies.traffic_cells import identified
+    from behavior_id.studies.traffic.cells import identified
 
     out = Path(out_dir)
     n_seeds = scenario.seeds if seeds is None else seeds

@@ -54,7 +54,7 @@ def segments_of(track: np.ndarray, step: np.ndarray, s: np.ndarray, d: np.ndarra
 
 def recording_segments(recording: Recording, rule: PositionTruthRule) -> LateralSegments:
     """The stretches of a recording, on its whole sample grid."""
-    from behavior_id.studies.replay import full_grid
+    from behavior_id.studies.traffic.replay import full_grid
 
     track, step, source, _ = full_grid(recording)
     road = np.full((len(track), 2), np.nan)

@@ -29,8 +29,8 @@ from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
 from behavior_id.runtime.cell_pool import local_pool
 from behavior_id.studies.traffic.identification import identify
+from behavior_id.studies.traffic.risk import RiskRecorder
 from behavior_id.studies.traffic.simulation import Episode, record
-from behavior_id.studies.traffic_risk import RiskRecorder
 
 #: One cell: the episode, the noise level's index, the risk recorder (``None`` without an
 #: ego) and each bank variant's estimates.
