@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from behavior_id.config.loading import ConfigError, load_toml
-from behavior_id.summary_table import markdown
+from behavior_id.reporting.summary_table import markdown
 
 DEMO_EXPERIMENTS = ("experiments/paper_stage1.toml", "experiments/paper_stage2.toml",
                     "experiments/asymmetry.toml", "experiments/mmae_vs_imm.toml",

@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 
-from behavior_id.summary_table import markdown, risk_markdown
+from behavior_id.reporting.summary_table import markdown, risk_markdown
 
 
 def test_rows_numbers_and_missing_values():

@@ -19,8 +19,8 @@ from pathlib import Path
 import pandas as pd
 
 from behavior_id.config.loading import ConfigError, build_from_file
+from behavior_id.reporting.summary_table import _number
 from behavior_id.runtime.atomic_io import write_csv, write_text
-from behavior_id.summary_table import _number
 
 #: The measures taken from each summary row.
 MEASURES = ("events", "identified_pct", "before_crossing_pct", "median_latency_s",

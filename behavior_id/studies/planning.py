@@ -36,12 +36,12 @@ from scipy import stats
 
 from behavior_id.config.loading import ConfigError
 from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
+from behavior_id.reporting.policy_figures import plot_plan
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies.traffic import Scenario, shapes
 
 POLICIES = ("mmae", "constant_velocity", "idle", "random")
-LABELS = {"mmae": "MMAE", "constant_velocity": "const. vel.", "idle": "IDLE"}
 EPISODE_COLUMNS = ["policy", "seed", "crashed", "mean_speed_mps", "lane_changes", "duration_s"]
 
 
@@ -153,35 +153,6 @@ def markdown(summary: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(summary: pd.DataFrame, path: Path, title: str) -> Path:
-    """Crash rate, mean speed and lane changes per policy, with 95 % intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from behavior_id.runtime.atomic_io import write_with
-
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
-    x = np.arange(len(summary))
-    for ax, (column, label, scale) in zip(axes, (
-            ("crash_rate", "crash rate [%]", 100.0), ("mean_speed_mps", "mean speed [m/s]", 1.0),
-            ("lane_changes", "lane changes per episode", 1.0)), strict=True):
-        value = scale * summary[column].to_numpy()
-        low = scale * summary[f"{column}_low"].to_numpy()
-        high = scale * summary[f"{column}_high"].to_numpy()
-        ax.bar(x, value, color=["tab:blue", "tab:orange", "tab:gray", "tab:red"][:len(x)])
-        ax.errorbar(x, value, yerr=[value - low, high - value], fmt="none", ecolor="black",
-                    capsize=4)
-        ax.set_xticks(x, [LABELS.get(p, p) for p in summary["policy"]])
-        ax.set_ylabel(label)
-    fig.suptitle(f"{title} (95 % intervals)")
-    fig.tight_layout()
-    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
-    return out
-
-
 def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int = 1,
         policies: Sequence[str] = POLICIES, setting: str | None = None,
         noise: str | None = None, progress: bool = True) -> pd.DataFrame:
@@ -226,5 +197,5 @@ def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int 
     summary = summarize(table)
     write_csv(summary, out / "plan_summary.csv")
     write_text(markdown(summary), out / "plan_summary.md")
-    plot(summary, out / "plan.png", f"{scenario.scenario}: {episodes} episodes per policy")
+    plot_plan(summary, out / "plan.png", f"{scenario.scenario}: {episodes} episodes per policy")
     return summary

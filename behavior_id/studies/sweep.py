@@ -26,12 +26,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from behavior_id.config.loading import ConfigError, build, build_from_file, load_toml
 from behavior_id.core.tracking.maneuver_bank import ManeuverBankConfig
-from behavior_id.runtime.atomic_io import write_csv, write_with
+from behavior_id.reporting.policy_figures import plot_sweep
+from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies import planning, traffic
 
@@ -183,39 +183,6 @@ def summarize(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
-def plot(summary: pd.DataFrame, keys: list[str], path: Path, title: str) -> Path:
-    """Crash rate with its 95 % interval per grid cell (rows of bars) and policy (colours)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    labels = [", ".join(str(v) for v in row) for row in
-              summary[keys].drop_duplicates().itertuples(index=False)]
-    policies = list(dict.fromkeys(summary["policy"]))
-    fig, ax = plt.subplots(figsize=(7.5, 0.8 + 0.45 * len(labels) * max(len(policies), 1)
-                                    / 2 + 0.6))
-    width = 0.8 / len(policies)
-    y = np.arange(len(labels))
-    for k, policy in enumerate(policies):
-        rows = summary[summary["policy"] == policy]
-        rate = 100 * rows["crash_rate"].to_numpy()
-        low = 100 * rows["crash_rate_low"].to_numpy()
-        high = 100 * rows["crash_rate_high"].to_numpy()
-        ax.barh(y + (k - (len(policies) - 1) / 2) * width, rate, width,
-                xerr=[rate - low, high - rate], capsize=3,
-                label=planning.LABELS.get(policy, policy))
-    ax.set_yticks(y, labels, fontsize=7)
-    ax.invert_yaxis()
-    ax.set_xlabel("crash rate [%] (95 % Wilson interval)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
-    return out
-
-
 def run(study: SweepStudy, out_dir: str | Path, *, seeds: int | None = None,
         workers: int | None = None, scheduler: str | None = None,
         progress: bool = True) -> pd.DataFrame:
@@ -245,6 +212,6 @@ def run(study: SweepStudy, out_dir: str | Path, *, seeds: int | None = None,
     write_csv(table, out / "cells.csv")
     summary = summarize(table, keys)
     write_csv(summary, out / "summary.csv")
-    plot(summary, keys, out / "sweep.png",
+    plot_sweep(summary, keys, out / "sweep.png",
          f"{out.name}: {study.seeds} episodes per cell and policy")
     return summary

@@ -23,8 +23,8 @@ from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.models.lane_change import JACOBIANS
 from behavior_id.core.scoring.detection import detection_time, first_argmax_time
 from behavior_id.core.tracking.maneuver_bank import diagonal
+from behavior_id.reporting.study_figures import plot_summary, plot_weights
 from behavior_id.runtime.atomic_io import write_csv
-from behavior_id.study_figures import plot_summary, plot_weights
 
 MANEUVERS = ("straight", "left", "right")
 #: Builds an estimator (an MMAEBank or a subclass) from ``(models, dt, Q, R, x0, P0)``.

@@ -34,10 +34,10 @@ from behavior_id.core.tracking.recording import Recording
 from behavior_id.core.tracking.tracked_bank import TrackedBank
 from behavior_id.core.tracking.traffic_identifier import TrafficIdentifier
 from behavior_id.core.truth.position_truth import PositionTruth, position_truth
+from behavior_id.reporting.summary_table import markdown
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.identification import ESTIMATE_COLUMNS
 from behavior_id.studies.traffic.scoring import score, summarize
-from behavior_id.summary_table import markdown
 
 #: Columns of ``tracks.csv``.
 TRACK_COLUMNS = ["road", "track_id", "t", "x", "vx", "y", "vy", "p_straight", "p_left",
@@ -218,7 +218,7 @@ def replay(recordings: Sequence[Recording], calibration: Calibration, out_dir: s
     write_csv(events, out / "events.csv")
     write_csv(summary, out / "summary.csv")
     write_text(markdown(summary.rename(columns={"source": "setting"})), out / "summary.md")
-    from behavior_id.study_figures import plot_replay
+    from behavior_id.reporting.study_figures import plot_replay
 
     plot_replay(out, estimates, events, detections.assign(setting=keys["source"]),
                 calibration.bank.main_variant if calibration.bank.main_variant

@@ -14,13 +14,13 @@ import pandas as pd
 from behavior_id.config.scenario import Scenario
 from behavior_id.core.scoring.traffic_metrics import LABELS
 from behavior_id.core.truth.position_truth import position_truth
+from behavior_id.reporting.study_figures import plot_traffic
+from behavior_id.reporting.summary_table import markdown, risk_markdown
 from behavior_id.runtime.atomic_io import write_csv, write_text
 from behavior_id.studies.traffic.calibration import shapes
 from behavior_id.studies.traffic.risk import summarize_risk
 from behavior_id.studies.traffic.scoring import evaluate, evaluate_positions, summarize
 from behavior_id.studies.traffic.simulation import events_of
-from behavior_id.study_figures import plot_traffic
-from behavior_id.summary_table import markdown, risk_markdown
 
 
 def run(scenario: Scenario, out_dir: str | Path, *, seeds: int | None = None,
