@@ -29,8 +29,9 @@ INTERRUPTED = 130
 
 
 def _studies() -> dict:
-    from behavior_id.studies import cross_source, sweep
+    from behavior_id.studies import sweep
     from behavior_id.studies.synthetic import asymmetry, mmae_vs_imm, paper_stage1, paper_stage2
+    from behavior_id.studies.traffic import cross_source
 
     return {"paper_stage1": paper_stage1, "paper_stage2": paper_stage2,
             "asymmetry": asymmetry, "mmae_vs_imm": mmae_vs_imm, "sweep": sweep,
