@@ -1,5 +1,8 @@
 """The ``behavior-id`` command line: run experiment files, the demo, and benchmarks.
 
+Each subcommand is one entry of :data:`COMMANDS`: its help line, a function that adds its
+arguments and one that runs it.
+
 Errors in files or arguments print one line, ``behavior-id: error: ...``, and exit with code 2,
 before any work starts: the files are read, and every output path checked, first. Ctrl-C
 prints one line saying what was kept and how to resume, and exits with code 130.
@@ -11,8 +14,9 @@ import argparse
 import os
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 from behavior_id.config.loading import ConfigError, load_toml
 from behavior_id.reporting.summary_table import markdown
@@ -375,15 +379,15 @@ class _Parser(argparse.ArgumentParser):
 NO_PROGRESS = "hide the progress bar"
 
 
-def parser() -> argparse.ArgumentParser:
-    """The argument parser."""
-    p = _Parser(prog="behavior-id", description=(
-        "Identify and predict the maneuvers of traffic participants with a bank of maneuver "
-        "filters (MMAE), and write tables and figures."))
-    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    sub = p.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run an experiment file (experiments/*.toml) or a "
-                                     "scenario file (scenarios/*.toml)")
+class Session:
+    """What the command is doing, for the line that Ctrl-C prints."""
+
+    def __init__(self) -> None:
+        #: The demo's experiment file being run (``None`` between them).
+        self.running: str | None = None
+
+
+def _run_arguments(run: argparse.ArgumentParser) -> None:
     run.add_argument("file", type=Path, help="the experiment or scenario file")
     run.add_argument("--out", help="output folder (default: results/<file stem>)")
     run.add_argument("--seeds", type=_positive_int,
@@ -399,16 +403,18 @@ def parser() -> argparse.ArgumentParser:
                      help="let --seeds or --calibration overwrite the results in the default "
                           "output folder")
     run.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    demo = sub.add_parser("demo", help="the main job: run every demo experiment into results/")
+
+
+def _demo_arguments(demo: argparse.ArgumentParser) -> None:
     demo.add_argument("--seeds", type=_positive_int,
                       help="override the number of seeds (default: each file's); refused "
                            "where results/ holds results, unless --force")
     demo.add_argument("--force", action="store_true",
                       help="let --seeds overwrite the committed results in results/")
     demo.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    cal = sub.add_parser("calibrate", help="fit the lane-target models (lane keeping and "
-                                           "lane changes, by maximum likelihood) to a "
-                                           "scenario's traffic or to recordings")
+
+
+def _calibrate_arguments(cal: argparse.ArgumentParser) -> None:
     cal.add_argument("file", type=Path, nargs="+",
                      help="a scenario file (scenarios/*.toml), or recordings as for replay")
     cal.add_argument("--format", help="the recordings' format: commonroad, ngsim, highd or csv "
@@ -421,8 +427,9 @@ def parser() -> argparse.ArgumentParser:
                                    "its calibration.csv; recordings: the calibration file "
                                    "(default: results/calibration/<first file's stem>.toml)")
     cal.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    plan = sub.add_parser("plan", help="compare the risk-aware planner (MMAE and constant-"
-                                       "velocity predictions) with IDLE and random actions")
+
+
+def _plan_arguments(plan: argparse.ArgumentParser) -> None:
     plan.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
     plan.add_argument("--episodes", type=_positive_int, default=PLAN_EPISODES,
                       help="episodes per policy (seeds 0 .. N-1); each policy runs them all")
@@ -437,8 +444,9 @@ def parser() -> argparse.ArgumentParser:
                       help="let other --episodes, --policies, --setting or --noise overwrite "
                            "the plan results in the default output folder")
     plan.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    sweep = sub.add_parser("sweep", help="run a parameter sweep (study = \"sweep\") on a local "
-                                         "process pool or a Dask cluster")
+
+
+def _sweep_arguments(sweep: argparse.ArgumentParser) -> None:
     sweep.add_argument("file", type=Path, help="a sweep experiment file (experiments/*.toml)")
     sweep.add_argument("--out", help="output folder (default: results/<file stem>)")
     sweep.add_argument("--seeds", type=_positive_int,
@@ -451,17 +459,18 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--force", action="store_true",
                        help="let --seeds overwrite the results in the default output folder")
     sweep.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    render = sub.add_parser("render", help="render an episode of the MMAE planner as a GIF")
+
+
+def _render_arguments(render: argparse.ArgumentParser) -> None:
     render.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
     render.add_argument("--out", required=True, help="the GIF to write (required)")
     render.add_argument("--seed", type=_seed, default=0, help="the episode's seed, >= 0")
     render.add_argument("--seconds", type=_positive_float,
                         help="length [s] (default: the scenario's duration)")
     render.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    replay = sub.add_parser("replay", help="identify the maneuvers in recorded trajectories "
-                                           "(CommonRoad, NGSIM, highD or road-frame CSV) and "
-                                           "score them against the lane changes their "
-                                           "positions show")
+
+
+def _replay_arguments(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("path", type=Path, nargs="+",
                         help="the recordings: CommonRoad .xml, NGSIM trajectory files, highD "
                              "NN_tracks.csv or road-frame CSVs (one format)")
@@ -481,10 +490,9 @@ def parser() -> argparse.ArgumentParser:
                         help="leave out tracks.csv (per track and sample: the table that "
                              "grows with the file)")
     replay.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    bench = sub.add_parser("benchmark", help="bank throughput against a filterpy loop, the "
-                                             "observer's overhead, the sweep's speed-up, "
-                                             "their memory, a replay's throughput and SUMO "
-                                             "with the observer against real time")
+
+
+def _benchmark_arguments(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
     bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
@@ -505,8 +513,9 @@ def parser() -> argparse.ArgumentParser:
                        help="episodes of the sweep timed with 1 and with 2 local workers")
     bench.add_argument("--out", default="results/benchmarks",
                        help="output folder of the benchmark tables")
-    soak = sub.add_parser("soak", help="an hour of simulated highway traffic through the "
-                                       "observer, resident memory sampled every minute")
+
+
+def _soak_arguments(soak: argparse.ArgumentParser) -> None:
     soak.add_argument("--minutes", type=_positive_int, default=60, help="simulated minutes")
     soak.add_argument("--vehicles", type=_positive_int, default=30,
                       help="vehicles kept on the road besides the ego")
@@ -515,12 +524,246 @@ def parser() -> argparse.ArgumentParser:
     soak.add_argument("--out", default="results/benchmarks",
                       help="output folder of the soak table")
     soak.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
-    docs = sub.add_parser("docs", help="rewrite the generated parts of README.md and docs/ "
-                                       "(result tables, CLI and configuration references) "
-                                       "from results/ and the code")
+
+
+def _docs_arguments(docs: argparse.ArgumentParser) -> None:
     docs.add_argument("--check", action="store_true",
                       help="only compare: exit 1 and name the files that differ")
     docs.add_argument("--root", default=".", help="the repository root")
+
+
+def _run(args: argparse.Namespace, session: Session) -> None:
+    module, study = _load(args.file)
+    changed = _seeds_changed(args.seeds, study)
+    if args.calibration is not None:
+        study = _with_calibration(module, study, args.file, args.calibration)
+        changed.append(f"--calibration {args.calibration}")
+    out = writable_folder(args.out if args.out is not None
+                          else _default_out(args.file))
+    if args.out is None:
+        keep_reference(out, changed, args.force)
+    out = _run_loaded(args.file, module, study, out, args.seeds, not args.no_progress,
+                      args.workers)
+    print(f"wrote {out}/")
+
+
+def _demo(args: argparse.Namespace, session: Session) -> None:
+    for path in DEMO_EXPERIMENTS:
+        if not Path(path).is_file():
+            raise ConfigError(f"{path}: no such file (run the demo from the "
+                              "repository root)")
+    loaded = [(path, *_load(path)) for path in DEMO_EXPERIMENTS]
+    for path, _, study in loaded:  # every file and folder checked before any work
+        keep_reference(writable_folder(_default_out(path)),
+                       _seeds_changed(args.seeds, study), args.force,
+                       elsewhere="run the files one by one with --out DIR to write "
+                                 "elsewhere")
+    for path, module, study in loaded:
+        session.running = path
+        out = _run_loaded(path, module, study, None, args.seeds, not args.no_progress)
+        print(f"wrote {out}/")
+    session.running = None
+
+
+def _sweep(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.studies import sweep
+
+    module, study = _load(args.file)
+    if module is not sweep:
+        raise ConfigError(f"{args.file}: sweep takes a file with study = \"sweep\"")
+    for scenario in study.scenarios:
+        _load(scenario)
+    out = writable_folder(args.out if args.out is not None
+                          else _default_out(args.file))
+    if args.out is None:
+        keep_reference(out, _seeds_changed(args.seeds, study), args.force)
+    sweep.run(study, out, seeds=args.seeds, workers=args.workers,
+              scheduler=args.scheduler, progress=not args.no_progress)
+    print(f"wrote {out}/")
+
+
+def _calibrate(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.runtime.atomic_io import write_csv
+    from behavior_id.studies import traffic
+
+    first = args.file[0]
+    if first.suffix == ".toml" and len(args.file) == 1:
+        module, scenario = _load(first)
+        if module is not traffic:
+            raise ConfigError(f"{first}: calibrate takes a scenario file or "
+                              "recordings")
+        out = writable_folder(args.out if args.out is not None
+                              else _default_out(first))
+        table = traffic.calibrate(scenario, not args.no_progress)
+        write_csv(table, traffic.calibration_path(out))
+        print(table.to_string(index=False))
+    else:
+        path = output_file(args.out if args.out is not None else
+                           Path("results") / "calibration" / f"{_stem(first)}.toml",
+                           ".toml")
+        calibration = calibrate_recordings(args.file, args.format, args.lanes,
+                                           args.calibration, path)
+        for key, value in {**calibration.fitted}.items():
+            print(f"{key} = {value:.6g}")
+        print(f"wrote {path}")
+
+
+def _scenario_file(args: argparse.Namespace) -> object:
+    """The scenario of ``plan`` and ``render`` (one line if the file is not a scenario)."""
+    from behavior_id.studies import traffic
+
+    module, scenario = _load(args.file)
+    if module is not traffic:
+        raise ConfigError(f"{args.file}: {args.command} takes a scenario file")
+    return scenario
+
+
+def _plan(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.studies import planning
+
+    scenario = _scenario_file(args)
+    out = writable_folder(args.out if args.out is not None else _default_out(args.file))
+    if args.out is None:
+        changed = [f"--{name} {value}" for name, value in (
+            ("episodes", f"{args.episodes} (the reference: {PLAN_EPISODES})"
+             if args.episodes != PLAN_EPISODES else None),
+            ("policies", " ".join(args.policies or ())), ("setting", args.setting),
+            ("noise", args.noise)) if value]
+        keep_reference(out, changed, args.force, "plan_summary.csv")
+    summary = planning.run(scenario, out, args.episodes, workers=args.workers,
+                           policies=args.policies or planning.POLICIES,
+                           setting=args.setting, noise=args.noise,
+                           progress=not args.no_progress)
+    print(planning.markdown(summary), end="")
+    print(f"wrote {out}/")
+
+
+def _render(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.studies import episode_video
+
+    scenario = _scenario_file(args)
+    gif = output_file(args.out, ".gif")
+    path = episode_video.render(scenario, gif, args.seed, args.seconds,
+                                progress=not args.no_progress)
+    print(f"wrote {path}")
+
+
+def _replay(args: argparse.Namespace, session: Session) -> None:
+    out = writable_folder(args.out if args.out is not None
+                          else Path("results") / "replay" / _stem(args.path[0]))
+    summary = replay_file(args.path, args.format, args.lanes, args.noise, args.seed,
+                          args.calibration, out, not args.no_progress,
+                          tracks=not args.no_tracks)
+    print(markdown(summary.rename(columns={"source": "setting"})), end="")
+    print(f"wrote {out}/")
+
+
+def _benchmark(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.benchmarks.bank import run_benchmark
+    from behavior_id.benchmarks.observer import run_observer_benchmark
+
+    out = writable_folder(args.out)
+    table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
+    print(table.to_string(index=False))
+    table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
+    print(table.to_string(index=False))
+    from behavior_id.benchmarks.sweep import run_sweep_benchmark
+
+    table = run_sweep_benchmark(args.sweep_cells, out)
+    print(table.to_string(index=False))
+    from behavior_id.benchmarks.replay import run_replay_benchmark
+
+    table = run_replay_benchmark(args.replay_tracks, out_dir=out)
+    print(table.to_string(index=False))
+    from behavior_id.benchmarks.sumo import run_sumo_benchmark
+
+    table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
+    print(table.to_string(index=False))
+
+
+def _docs(args: argparse.Namespace, session: Session) -> int:
+    from behavior_id.reporting.docs_generation import DocsError, generate
+
+    root = Path(args.root)
+    if not (root / "README.md").is_file():
+        raise ConfigError(f"{root}: holds no README.md (give --root the repository "
+                          "root)")
+    try:
+        changed = generate(root, parser, check=args.check)
+    except DocsError as error:
+        raise ConfigError(str(error)) from None
+    names = ", ".join(str(p.relative_to(root)) for p in changed)
+    if args.check and changed:
+        print(f"behavior-id: generated docs differ from results/ and the code: {names};"
+              " run behavior-id docs", file=sys.stderr)
+        return 1
+    print(f"{'rewrote' if changed else 'up to date'}{': ' + names if changed else ''}")
+    return 0
+
+
+def _soak(args: argparse.Namespace, session: Session) -> None:
+    from behavior_id.benchmarks.soak import run_soak
+
+    if not args.sensor_range > 0:
+        raise ConfigError(f"--sensor-range must be > 0; got {args.sensor_range!r}")
+    out = writable_folder(args.out)
+    table = run_soak(args.minutes, args.vehicles, args.sensor_range, out,
+                     progress=not args.no_progress)
+    print(table.to_string(index=False))
+
+
+class Command(NamedTuple):
+    """A subcommand: its help line, what adds its arguments, and what runs it."""
+
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    handle: Callable[[argparse.Namespace, Session], int | None]
+
+
+#: Every subcommand, in the order ``behavior-id --help`` lists them.
+COMMANDS: dict[str, Command] = {
+    "run": Command("run an experiment file (experiments/*.toml) or a scenario file "
+                   "(scenarios/*.toml)",
+                   _run_arguments, _run),
+    "demo": Command("the main job: run every demo experiment into results/",
+                    _demo_arguments, _demo),
+    "calibrate": Command("fit the lane-target models (lane keeping and lane changes, by maximum "
+                         "likelihood) to a scenario's traffic or to recordings",
+                         _calibrate_arguments, _calibrate),
+    "plan": Command("compare the risk-aware planner (MMAE and constant-velocity predictions) with "
+                    "IDLE and random actions",
+                    _plan_arguments, _plan),
+    "sweep": Command('run a parameter sweep (study = "sweep") on a local process pool or a Dask '
+                     "cluster",
+                     _sweep_arguments, _sweep),
+    "render": Command("render an episode of the MMAE planner as a GIF",
+                      _render_arguments, _render),
+    "replay": Command("identify the maneuvers in recorded trajectories (CommonRoad, NGSIM, highD "
+                      "or road-frame CSV) and score them against the lane changes their positions "
+                      "show",
+                      _replay_arguments, _replay),
+    "benchmark": Command("bank throughput against a filterpy loop, the observer's overhead, the "
+                         "sweep's speed-up, their memory, a replay's throughput and SUMO with the "
+                         "observer against real time",
+                         _benchmark_arguments, _benchmark),
+    "soak": Command("an hour of simulated highway traffic through the observer, resident memory "
+                    "sampled every minute",
+                    _soak_arguments, _soak),
+    "docs": Command("rewrite the generated parts of README.md and docs/ (result tables, CLI and "
+                    "configuration references) from results/ and the code",
+                    _docs_arguments, _docs),
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser: one subparser per entry of :data:`COMMANDS`."""
+    p = _Parser(prog="behavior-id", description=(
+        "Identify and predict the maneuvers of traffic participants with a bank of maneuver "
+        "filters (MMAE), and write tables and figures."))
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, command in COMMANDS.items():
+        command.arguments(sub.add_parser(name, help=command.help))
     return p
 
 
@@ -541,167 +784,17 @@ def _interrupted(error: KeyboardInterrupt, command: str, running: str | None) ->
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (0, 2 for a bad file or argument, 130 for Ctrl-C)."""
     args = parser().parse_args(argv)
-    running = None
+    session = Session()
     try:
-        if args.command == "run":
-            module, study = _load(args.file)
-            changed = _seeds_changed(args.seeds, study)
-            if args.calibration is not None:
-                study = _with_calibration(module, study, args.file, args.calibration)
-                changed.append(f"--calibration {args.calibration}")
-            out = writable_folder(args.out if args.out is not None
-                                  else _default_out(args.file))
-            if args.out is None:
-                keep_reference(out, changed, args.force)
-            out = _run_loaded(args.file, module, study, out, args.seeds, not args.no_progress,
-                              args.workers)
-            print(f"wrote {out}/")
-        elif args.command == "demo":
-            for path in DEMO_EXPERIMENTS:
-                if not Path(path).is_file():
-                    raise ConfigError(f"{path}: no such file (run the demo from the "
-                                      "repository root)")
-            loaded = [(path, *_load(path)) for path in DEMO_EXPERIMENTS]
-            for path, _, study in loaded:  # every file and folder checked before any work
-                keep_reference(writable_folder(_default_out(path)),
-                               _seeds_changed(args.seeds, study), args.force,
-                               elsewhere="run the files one by one with --out DIR to write "
-                                         "elsewhere")
-            for path, module, study in loaded:
-                running = path
-                out = _run_loaded(path, module, study, None, args.seeds, not args.no_progress)
-                print(f"wrote {out}/")
-            running = None
-        elif args.command == "sweep":
-            from behavior_id.studies import sweep
-
-            module, study = _load(args.file)
-            if module is not sweep:
-                raise ConfigError(f"{args.file}: sweep takes a file with study = \"sweep\"")
-            for scenario in study.scenarios:
-                _load(scenario)
-            out = writable_folder(args.out if args.out is not None
-                                  else _default_out(args.file))
-            if args.out is None:
-                keep_reference(out, _seeds_changed(args.seeds, study), args.force)
-            sweep.run(study, out, seeds=args.seeds, workers=args.workers,
-                      scheduler=args.scheduler, progress=not args.no_progress)
-            print(f"wrote {out}/")
-        elif args.command == "calibrate":
-            from behavior_id.runtime.atomic_io import write_csv
-            from behavior_id.studies import traffic
-
-            first = args.file[0]
-            if first.suffix == ".toml" and len(args.file) == 1:
-                module, scenario = _load(first)
-                if module is not traffic:
-                    raise ConfigError(f"{first}: calibrate takes a scenario file or "
-                                      "recordings")
-                out = writable_folder(args.out if args.out is not None
-                                      else _default_out(first))
-                table = traffic.calibrate(scenario, not args.no_progress)
-                write_csv(table, traffic.calibration_path(out))
-                print(table.to_string(index=False))
-            else:
-                path = output_file(args.out if args.out is not None else
-                                   Path("results") / "calibration" / f"{_stem(first)}.toml",
-                                   ".toml")
-                calibration = calibrate_recordings(args.file, args.format, args.lanes,
-                                                   args.calibration, path)
-                for key, value in {**calibration.fitted}.items():
-                    print(f"{key} = {value:.6g}")
-                print(f"wrote {path}")
-        elif args.command in ("plan", "render"):
-            from behavior_id.studies import planning, traffic
-
-            module, scenario = _load(args.file)
-            if module is not traffic:
-                raise ConfigError(f"{args.file}: {args.command} takes a scenario file")
-            if args.command == "plan":
-                out = writable_folder(args.out if args.out is not None
-                                      else _default_out(args.file))
-                if args.out is None:
-                    changed = [f"--{name} {value}" for name, value in (
-                        ("episodes", f"{args.episodes} (the reference: {PLAN_EPISODES})"
-                         if args.episodes != PLAN_EPISODES else None),
-                        ("policies", " ".join(args.policies or ())), ("setting", args.setting),
-                        ("noise", args.noise)) if value]
-                    keep_reference(out, changed, args.force, "plan_summary.csv")
-                summary = planning.run(scenario, out, args.episodes, workers=args.workers,
-                                       policies=args.policies or planning.POLICIES,
-                                       setting=args.setting, noise=args.noise,
-                                       progress=not args.no_progress)
-                print(planning.markdown(summary), end="")
-                print(f"wrote {out}/")
-            else:
-                from behavior_id.studies import episode_video
-
-                gif = output_file(args.out, ".gif")
-                path = episode_video.render(scenario, gif, args.seed, args.seconds,
-                                            progress=not args.no_progress)
-                print(f"wrote {path}")
-        elif args.command == "replay":
-            out = writable_folder(args.out if args.out is not None
-                                  else Path("results") / "replay" / _stem(args.path[0]))
-            summary = replay_file(args.path, args.format, args.lanes, args.noise, args.seed,
-                                  args.calibration, out, not args.no_progress,
-                                  tracks=not args.no_tracks)
-            print(markdown(summary.rename(columns={"source": "setting"})), end="")
-            print(f"wrote {out}/")
-        elif args.command == "benchmark":
-            from behavior_id.benchmarks.bank import run_benchmark
-            from behavior_id.benchmarks.observer import run_observer_benchmark
-
-            out = writable_folder(args.out)
-            table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
-            print(table.to_string(index=False))
-            table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
-            print(table.to_string(index=False))
-            from behavior_id.benchmarks.sweep import run_sweep_benchmark
-
-            table = run_sweep_benchmark(args.sweep_cells, out)
-            print(table.to_string(index=False))
-            from behavior_id.benchmarks.replay import run_replay_benchmark
-
-            table = run_replay_benchmark(args.replay_tracks, out_dir=out)
-            print(table.to_string(index=False))
-            from behavior_id.benchmarks.sumo import run_sumo_benchmark
-
-            table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
-            print(table.to_string(index=False))
-        elif args.command == "docs":
-            from behavior_id.reporting.docs_generation import DocsError, generate
-
-            root = Path(args.root)
-            if not (root / "README.md").is_file():
-                raise ConfigError(f"{root}: holds no README.md (give --root the repository "
-                                  "root)")
-            try:
-                changed = generate(root, parser, check=args.check)
-            except DocsError as error:
-                raise ConfigError(str(error)) from None
-            names = ", ".join(str(p.relative_to(root)) for p in changed)
-            if args.check and changed:
-                print(f"behavior-id: generated docs differ from results/ and the code: {names};"
-                      " run behavior-id docs", file=sys.stderr)
-                return 1
-            print(f"{'rewrote' if changed else 'up to date'}{': ' + names if changed else ''}")
-        elif args.command == "soak":
-            from behavior_id.benchmarks.soak import run_soak
-
-            if not args.sensor_range > 0:
-                raise ConfigError(f"--sensor-range must be > 0; got {args.sensor_range!r}")
-            out = writable_folder(args.out)
-            table = run_soak(args.minutes, args.vehicles, args.sensor_range, out,
-                             progress=not args.no_progress)
-            print(table.to_string(index=False))
+        code = COMMANDS[args.command].handle(args, session)
     except ConfigError as error:
         print(f"behavior-id: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as error:
-        print(f"behavior-id: {_interrupted(error, args.command, running)}", file=sys.stderr)
+        print(f"behavior-id: {_interrupted(error, args.command, session.running)}",
+              file=sys.stderr)
         return INTERRUPTED
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":
