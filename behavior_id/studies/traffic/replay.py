@@ -12,7 +12,7 @@ for each road in it:
    recording are independent, so they are stepped side by side by their age (sample ``k`` of
    every track at once), which keeps the bank's batch as wide as the number of tracks: the
    results are those of stepping them in recorded time, because no filter sees another's;
-4. scores each variant as the simulated studies do (:func:`~.traffic.scoring.score`).
+4. scores each variant as the simulated studies do (:func:`~.scoring.score`).
 
 It writes ``tracks.csv``, ``events.csv``, ``summary.csv`` and ``summary.md``, and the figures
 ``lane_change_weights.png`` and ``latency_histograms.png``.
@@ -128,7 +128,7 @@ def replay_recording(recording: Recording, calibration: Calibration, noise: Nois
     Returns:
         ``tracks`` (:data:`TRACK_COLUMNS`), ``events`` (one row per truth event, with each
         variant's identification time), the detections and the false-alarm counts per
-        variant (for :func:`~.traffic.scoring.summarize`).
+        variant (for :func:`~.scoring.summarize`).
     """
     track, step, source, first = full_grid(recording)
     road = np.full((len(track), 2), np.nan)
