@@ -4,7 +4,10 @@
   matplotlib, neither itself nor through anything it imports: each core module is imported
   alone in a fresh interpreter and none of them may be in ``sys.modules`` afterwards.
 * The core imports nothing of the layers above it (adapters, studies, reporting, benchmarks,
-  config, runtime, the CLI); the adapters nothing of studies, reporting, benchmarks or the CLI.
+  config, runtime, the CLI); the adapters nothing of studies, reporting, benchmarks or the CLI;
+  config and runtime nothing but the core and each other, and no simulator; reporting nothing
+  of the simulations (adapters, studies, benchmarks) or the CLI; the studies draw no figure
+  themselves (matplotlib is reporting's).
 * ``import behavior_id`` does not import gymnasium, yet the ids are registered whenever
   gymnasium is imported (before or after it), and gymnasium's ``module:id`` form needs no
   import of the package at all.
@@ -27,6 +30,10 @@ ABOVE_CORE = ("behavior_id.adapters", "behavior_id.studies", "behavior_id.report
               "behavior_id.cli")
 ABOVE_ADAPTERS = ("behavior_id.studies", "behavior_id.reporting", "behavior_id.benchmarks",
                   "behavior_id.cli")
+ABOVE_FILES = ("behavior_id.adapters", "behavior_id.studies", "behavior_id.reporting",
+               "behavior_id.benchmarks", "behavior_id.cli")
+SIMULATIONS = ("behavior_id.adapters", "behavior_id.studies", "behavior_id.benchmarks",
+               "behavior_id.cli")
 
 
 def module_name(path: Path) -> str:
@@ -52,20 +59,32 @@ def imported_modules(path: Path) -> set[str]:
     return names
 
 
-def forbidden_imports(folder: str, forbidden: tuple[str, ...]) -> list[str]:
+def forbidden_imports(folder: str, forbidden: tuple[str, ...],
+                      packages: tuple[str, ...] = ()) -> list[str]:
+    """Imports of modules under ``forbidden`` (or of top-level ``packages``) in ``folder``."""
     return [f"{module_name(path)} imports {name}" for path in modules_under(folder)
             for name in sorted(imported_modules(path))
             if name == "behavior_id.cli" or name.startswith(forbidden)
-            or (folder == "core" and name.split(".")[0] in SIMULATORS)]
+            or name.split(".")[0] in packages]
 
 
 def test_core_imports_no_simulator_and_no_upper_layer():
     assert len(modules_under("core")) > 40
-    assert forbidden_imports("core", ABOVE_CORE) == []
+    assert forbidden_imports("core", ABOVE_CORE, SIMULATORS) == []
 
 
 def test_adapters_import_no_study_reporting_or_cli():
     assert forbidden_imports("adapters", ABOVE_ADAPTERS) == []
+
+
+@pytest.mark.parametrize("folder", ["config", "runtime"])
+def test_config_and_runtime_import_only_the_core_and_no_simulator(folder):
+    assert forbidden_imports(folder, ABOVE_FILES, SIMULATORS) == []
+
+
+def test_reporting_imports_no_simulation_and_studies_draw_no_figure():
+    assert forbidden_imports("reporting", SIMULATIONS) == []
+    assert forbidden_imports("studies", (), ("matplotlib",)) == []
 
 
 LOADED = ("import sys, {module}\n"
