@@ -1,12 +1,11 @@
 """behavior_id: identify and predict the maneuvers of traffic participants (MMAE)."""
 
-from behavior_id import registration
-from behavior_id.core.constant_velocity import ConstantVelocity
-from behavior_id.core.lane_change import SinusoidalLaneChange
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.adapters.highway.registration import register_on_gymnasium_import
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
 
 __all__ = ["ConstantVelocity", "MMAEBank", "SinusoidalLaneChange"]
 __version__ = "0.1.0"
 
-registration.register_envs()  # behavior_id/highway-v0, ... for gymnasium.make
-
+register_on_gymnasium_import()  # behavior_id/highway-v0, ... for gymnasium.make

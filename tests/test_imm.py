@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from behavior_id.core.bank_recipes import maneuver_models
-from behavior_id.core.imm import IMMBank, mix, transition_matrix
-from behavior_id.core.mmae_bank import MMAEBank
+from behavior_id.core.filters.imm import IMMBank, mix, transition_matrix
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.tracking.bank_recipes import maneuver_models
 
 DT = 0.1
 H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
@@ -100,8 +100,8 @@ def test_bad_transition(pi, match):
 def test_comparison_study_runs_every_estimator_on_the_same_cells(tmp_path):
     from pathlib import Path
 
-    from behavior_id.config_loading import load_toml
-    from behavior_id.studies import mmae_vs_imm
+    from behavior_id.config.loading import load_toml
+    from behavior_id.studies.synthetic import mmae_vs_imm
 
     path = Path(__file__).resolve().parents[1] / "experiments" / "mmae_vs_imm.toml"
     study = mmae_vs_imm.load(path, load_toml(path))
@@ -118,8 +118,8 @@ def test_the_traffic_comparison_sets_each_variant_in_its_column(tmp_path):
     import pandas as pd
     import pytest
 
-    from behavior_id.config_loading import ConfigError
-    from behavior_id.studies import mmae_vs_imm
+    from behavior_id.config.loading import ConfigError
+    from behavior_id.studies.synthetic import mmae_vs_imm
 
     rows = []
     for noise in ("white_5cm", "white_20cm"):

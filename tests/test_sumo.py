@@ -9,20 +9,20 @@ import pandas as pd
 import pytest
 import traci.constants as tc
 
-from behavior_id.adapters.sumo_intent import LaneChangeIntent
-from behavior_id.adapters.sumo_network import EDGE_LENGTH, build_network
-from behavior_id.adapters.sumo_traffic import RECORD_FIELDS, record_episode, running
-from behavior_id.config_loading import ConfigError, load_toml
-from behavior_id.core.lane_change_events import lane_change_events
-from behavior_id.core.reference_path import ReferencePath
-from behavior_id.studies.traffic.scenario import (
+from behavior_id.adapters.sumo.intent import LaneChangeIntent
+from behavior_id.adapters.sumo.network import EDGE_LENGTH, build_network
+from behavior_id.adapters.sumo.traffic import RECORD_FIELDS, record_episode, running
+from behavior_id.benchmarks.sumo import run_sumo_benchmark
+from behavior_id.config.loading import ConfigError, load_toml
+from behavior_id.config.scenario import (
     LaneChangeSetting,
     NoiseLevel,
     Scenario,
     SumoRoad,
     load,
 )
-from behavior_id.sumo_benchmark import run_sumo_benchmark
+from behavior_id.core.roads.reference_path import ReferencePath
+from behavior_id.core.truth.lane_change_events import lane_change_events
 
 ROOT = Path(__file__).resolve().parents[1]
 WIDTH = 3.5
@@ -106,7 +106,7 @@ def test_bent_network_keeps_lanes_parallel_along_the_bend(tmp_path):
 # -- the recording -----------------------------------------------------------------------------
 
 def test_rows_have_the_recording_fields_and_types(recorded):
-    from behavior_id.adapters.traffic_recording import TRUTH_FIELDS
+    from behavior_id.adapters.highway.traffic_recording import TRUTH_FIELDS
 
     rows, _ = recorded["SL2015"]
     assert tuple(rows) == RECORD_FIELDS

@@ -2,22 +2,22 @@
 
 Four policies drive the ego of a scenario's traffic, on the same seeds:
 
-* ``mmae``: the risk-aware planner (:mod:`behavior_id.core.risk_aware_planner`) on the risk map
+* ``mmae``: the risk-aware planner (:mod:`behavior_id.core.risk.risk_aware_planner`) on the risk map
   of the MMAE behavior predictions;
 * ``constant_velocity``: the same planner on constant-velocity predictions (behavior
-  identification switched off, :attr:`~behavior_id.core.pair_risk.RiskSettings.prediction`);
+  identification switched off, :attr:`~behavior_id.core.risk.pair_risk.RiskSettings.prediction`);
 * ``idle``: highway-env's IDLE meta-action at every step;
 * ``random``: a uniformly random meta-action at every step (``action_space`` seeded from the
   episode's seed).
 
-Each episode runs in a :class:`~behavior_id.adapters.planner_env.BehaviorEnv` built from the
+Each episode runs in a :class:`~behavior_id.adapters.highway.planner_env.BehaviorEnv` built from the
 scenario (its environment, configuration, frequency, duration, one lane-change setting and one
 noise level) and records whether the ego crashed, its mean speed and its lane changes.
-Episodes run in parallel on a local process pool (:mod:`behavior_id.cell_pool`); the tables do
-not depend on the number of workers. Each finished episode is kept in ``<out>/.plan_cells/``,
-keyed by a hash of everything that determines it (the scenario, the cell and the package's
-source code), so a run that is killed and restarted skips its finished episodes, and a code
-change starts afresh.
+Episodes run in parallel on a local process pool (:mod:`behavior_id.runtime.cell_pool`); the
+tables do not depend on the number of workers. Each finished episode is kept in
+``<out>/.plan_cells/``, keyed by a hash of everything that determines it (the scenario, the
+cell and the package's source code), so a run that is killed and restarted skips its finished
+episodes, and a code change starts afresh.
 
 The summary gives, per policy, the crash rate with its Wilson 95 % interval, the mean speed
 and lane changes per episode with Student-t 95 % intervals, and one-sided Fisher exact tests
@@ -34,14 +34,14 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from behavior_id.atomic_io import write_csv, write_text
-from behavior_id.cell_pool import cell_key, run_cells
-from behavior_id.config_loading import ConfigError
-from behavior_id.core.maneuver_bank import LaneChangeShape
+from behavior_id.config.loading import ConfigError
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
+from behavior_id.reporting.policy_figures import plot_plan
+from behavior_id.runtime.atomic_io import write_csv, write_text
+from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies.traffic import Scenario, shapes
 
 POLICIES = ("mmae", "constant_velocity", "idle", "random")
-LABELS = {"mmae": "MMAE", "constant_velocity": "const. vel.", "idle": "IDLE"}
 EPISODE_COLUMNS = ["policy", "seed", "crashed", "mean_speed_mps", "lane_changes", "duration_s"]
 
 
@@ -59,15 +59,16 @@ class PlanCell:
 
 def run_episode(cell: PlanCell) -> dict[str, object]:
     """Drive one episode with one policy; returns its row of ``plan_episodes.csv``."""
-    from behavior_id.adapters.planner_env import BehaviorEnv
-    from behavior_id.core.risk_aware_planner import choose_action
+    from behavior_id.adapters.highway.planner_env import BehaviorEnv
+    from behavior_id.adapters.highway.traffic_recording import env_settings
+    from behavior_id.core.risk.risk_aware_planner import choose_action
 
     scenario = cell.scenario
     setting = scenario.lane_change[cell.setting]
     prediction = "constant_velocity" if cell.policy == "constant_velocity" else "behaviors"
     env = BehaviorEnv(scenario.env, scenario.env_config,
                       noise=scenario.noise[cell.noise].model(),
-                      settings=scenario.env_settings(setting),
+                      settings=env_settings(scenario, setting),
                       sensor_range=scenario.sensor_range,
                       risk=dataclasses.replace(scenario.risk, prediction=prediction),
                       shape=cell.shape, bank=scenario.bank, actors=scenario.actors,
@@ -152,35 +153,6 @@ def markdown(summary: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(summary: pd.DataFrame, path: Path, title: str) -> Path:
-    """Crash rate, mean speed and lane changes per policy, with 95 % intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from behavior_id.atomic_io import write_with
-
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
-    x = np.arange(len(summary))
-    for ax, (column, label, scale) in zip(axes, (
-            ("crash_rate", "crash rate [%]", 100.0), ("mean_speed_mps", "mean speed [m/s]", 1.0),
-            ("lane_changes", "lane changes per episode", 1.0)), strict=True):
-        value = scale * summary[column].to_numpy()
-        low = scale * summary[f"{column}_low"].to_numpy()
-        high = scale * summary[f"{column}_high"].to_numpy()
-        ax.bar(x, value, color=["tab:blue", "tab:orange", "tab:gray", "tab:red"][:len(x)])
-        ax.errorbar(x, value, yerr=[value - low, high - value], fmt="none", ecolor="black",
-                    capsize=4)
-        ax.set_xticks(x, [LABELS.get(p, p) for p in summary["policy"]])
-        ax.set_ylabel(label)
-    fig.suptitle(f"{title} (95 % intervals)")
-    fig.tight_layout()
-    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
-    return out
-
-
 def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int = 1,
         policies: Sequence[str] = POLICIES, setting: str | None = None,
         noise: str | None = None, progress: bool = True) -> pd.DataFrame:
@@ -225,5 +197,5 @@ def run(scenario: Scenario, out_dir: str | Path, episodes: int, *, workers: int 
     summary = summarize(table)
     write_csv(summary, out / "plan_summary.csv")
     write_text(markdown(summary), out / "plan_summary.md")
-    plot(summary, out / "plan.png", f"{scenario.scenario}: {episodes} episodes per policy")
+    plot_plan(summary, out / "plan.png", f"{scenario.scenario}: {episodes} episodes per policy")
     return summary

@@ -5,7 +5,7 @@ settings and noise levels (by name), bank parameters (each a list of values; the
 crossed), policies (:data:`behavior_id.studies.planning.POLICIES`) and seeds. Each cell of the
 grid is one episode of :func:`behavior_id.studies.planning.run_episode`.
 
-Cells run on a local process pool or on a Dask cluster (:mod:`behavior_id.cell_pool`), each
+Cells run on a local process pool or on a Dask cluster (:mod:`behavior_id.runtime.cell_pool`), each
 kept as it finishes, so a killed sweep resumes where it stopped. The tables are built from the
 rows in grid order, so the same grid gives byte-identical CSV wherever it ran:
 
@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv, write_with
-from behavior_id.cell_pool import cell_key, run_cells
-from behavior_id.config_loading import ConfigError, build, build_from_file, load_toml
-from behavior_id.core.maneuver_bank import ManeuverBankConfig
+from behavior_id.config.loading import ConfigError, build, build_from_file, load_toml
+from behavior_id.core.tracking.maneuver_bank import ManeuverBankConfig
+from behavior_id.reporting.policy_figures import plot_sweep
+from behavior_id.runtime.atomic_io import write_csv
+from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies import planning, traffic
 
 #: Columns of ``cells.csv`` before the bank parameters.
@@ -51,7 +51,7 @@ class SweepStudy:
         settings: Lane-change setting names; empty: each scenario's first.
         noise: Noise level names; empty: each scenario's first.
         bank: Bank parameters to sweep: ``name = [value, ...]`` for fields of
-            :class:`~behavior_id.core.maneuver_bank.ManeuverBankConfig`, crossed with each
+            :class:`~behavior_id.core.tracking.maneuver_bank.ManeuverBankConfig`, crossed with each
             other; they replace the scenario's own values.
         duration: Episode length [s]; absent: each scenario's own.
         workers: Local worker processes (the command line's ``--workers`` wins).
@@ -183,39 +183,6 @@ def summarize(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
-def plot(summary: pd.DataFrame, keys: list[str], path: Path, title: str) -> Path:
-    """Crash rate with its 95 % interval per grid cell (rows of bars) and policy (colours)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    labels = [", ".join(str(v) for v in row) for row in
-              summary[keys].drop_duplicates().itertuples(index=False)]
-    policies = list(dict.fromkeys(summary["policy"]))
-    fig, ax = plt.subplots(figsize=(7.5, 0.8 + 0.45 * len(labels) * max(len(policies), 1)
-                                    / 2 + 0.6))
-    width = 0.8 / len(policies)
-    y = np.arange(len(labels))
-    for k, policy in enumerate(policies):
-        rows = summary[summary["policy"] == policy]
-        rate = 100 * rows["crash_rate"].to_numpy()
-        low = 100 * rows["crash_rate_low"].to_numpy()
-        high = 100 * rows["crash_rate_high"].to_numpy()
-        ax.barh(y + (k - (len(policies) - 1) / 2) * width, rate, width,
-                xerr=[rate - low, high - rate], capsize=3,
-                label=planning.LABELS.get(policy, policy))
-    ax.set_yticks(y, labels, fontsize=7)
-    ax.invert_yaxis()
-    ax.set_xlabel("crash rate [%] (95 % Wilson interval)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = write_with(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    plt.close(fig)
-    return out
-
-
 def run(study: SweepStudy, out_dir: str | Path, *, seeds: int | None = None,
         workers: int | None = None, scheduler: str | None = None,
         progress: bool = True) -> pd.DataFrame:
@@ -245,6 +212,6 @@ def run(study: SweepStudy, out_dir: str | Path, *, seeds: int | None = None,
     write_csv(table, out / "cells.csv")
     summary = summarize(table, keys)
     write_csv(summary, out / "summary.csv")
-    plot(summary, keys, out / "sweep.png",
+    plot_sweep(summary, keys, out / "sweep.png",
          f"{out.name}: {study.seeds} episodes per cell and policy")
     return summary

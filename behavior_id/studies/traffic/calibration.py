@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from behavior_id.atomic_io import write_csv
-from behavior_id.config_loading import ConfigError
-from behavior_id.core.maneuver_bank import LaneChangeShape
-from behavior_id.studies.traffic.scenario import Scenario
+from behavior_id.config.loading import ConfigError
+from behavior_id.config.scenario import Scenario
+from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
+from behavior_id.runtime.atomic_io import write_csv
 from behavior_id.studies.traffic.simulation import CALIBRATION_SEED0, events_of, record
 
 #: The calibrated columns of ``calibration.csv``, in the order of :class:`LaneChangeShape`.
@@ -33,13 +33,17 @@ def calibrate(scenario: Scenario, progress: bool = True) -> pd.DataFrame:
     ``calibration_seeds`` episodes are simulated per setting. Their completed (not aborted)
     lane changes, by the simulator's intent, are measured from onset to end: the median
     longitudinal distance is the sinusoidal banks' L. The lane-target models' gains and noises
-    come from a maximum-likelihood fit (:mod:`behavior_id.studies.lateral_calibration`) of the
-    lane-keeping and lane-change stretches that the positions show, as for any recording.
+    come from a maximum-likelihood fit (:mod:`behavior_id.studies.traffic.lateral_calibration`) of
+    the lane-keeping and lane-change stretches that the positions show, as for any recording.
 
     Raises:
         ConfigError: If a setting's episodes hold too few lane changes to fit.
     """
-    from behavior_id.studies.lateral_calibration import MIN_LANE_CHANGES, fit_segments, segments_of
+    from behavior_id.studies.traffic.lateral_calibration import (
+        MIN_LANE_CHANGES,
+        fit_segments,
+        segments_of,
+    )
 
     seeds = [CALIBRATION_SEED0 + i for i in range(scenario.calibration_seeds)]
     table = []
