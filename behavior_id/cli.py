@@ -63,15 +63,27 @@ def _load(path: str | Path) -> tuple[object, object]:
 
 
 def _check_env_config(path: str | Path, scenario: object) -> None:
-    """Reject a highway-env scenario's unknown ``env_config`` keys now, naming the file."""
+    """Reject a highway-env scenario's bad ``env_config`` now, naming the file.
+
+    An unknown key is rejected when the environment is made; a value of the wrong type (a
+    string for ``lanes_count``) only when highway-env builds its road, so the environment is
+    also reset once.
+    """
     if getattr(scenario, "simulator", "highway-env") != "highway-env":
         return
     from behavior_id.adapters.highway.traffic_recording import make_env
 
     try:
-        make_env(scenario.env, dict(scenario.env_config)).close()
+        env = make_env(scenario.env, dict(scenario.env_config))
     except ValueError as error:
         raise ConfigError(f"{path}: {error}") from error
+    try:
+        env.reset(seed=0)
+    except (TypeError, ValueError, KeyError, IndexError) as error:
+        raise ConfigError(f"{path}: env_config {dict(scenario.env_config)}: highway-env "
+                          f"cannot build the road: {type(error).__name__}: {error}") from error
+    finally:
+        env.close()
 
 
 def _stem(path: Path) -> str:
@@ -397,8 +409,9 @@ def _run_arguments(run: argparse.ArgumentParser) -> None:
                           "the same bytes with any number)")
     run.add_argument("--calibration", type=Path,
                      help="a scenario file: take the lane-target models' values from this "
-                          "calibration file (behavior-id calibrate) for every setting, "
-                          "instead of calibrating on the scenario's own traffic")
+                          "calibration file (behavior-id calibrate) for every setting "
+                          "(default: calibrate on the scenario's own calibration episodes, "
+                          "cached in the output folder's calibration.csv)")
     run.add_argument("--force", action="store_true",
                      help="let --seeds or --calibration overwrite the results in the default "
                           "output folder")
@@ -419,7 +432,9 @@ def _calibrate_arguments(cal: argparse.ArgumentParser) -> None:
                      help="a scenario file (scenarios/*.toml), or recordings as for replay")
     cal.add_argument("--format", help="the recordings' format: commonroad, ngsim, highd or csv "
                                       "(default: told from the file)")
-    cal.add_argument("--lanes", type=Path, help="lane map of a road-frame CSV")
+    cal.add_argument("--lanes", type=Path,
+                     help="lane map of a road-frame CSV: a CSV with columns lane, centre, "
+                          "width (default: estimated from the CSV's lane column)")
     cal.add_argument("--calibration", type=Path,
                      help="recordings: the calibration whose other settings the new one keeps "
                           "(default: the built-in ones)")
@@ -476,8 +491,9 @@ def _replay_arguments(replay: argparse.ArgumentParser) -> None:
                              "NN_tracks.csv or road-frame CSVs (one format)")
     replay.add_argument("--format", help="the recording's format: commonroad, ngsim, highd "
                                          "or csv (default: told from the file)")
-    replay.add_argument("--lanes", type=Path, help="lane map of a road-frame CSV: a CSV with "
-                                                   "columns lane, centre, width")
+    replay.add_argument("--lanes", type=Path,
+                        help="lane map of a road-frame CSV: a CSV with columns lane, centre, "
+                             "width (default: estimated from the CSV's lane column)")
     replay.add_argument("--noise", type=_nonnegative_float, default=0.0,
                         help="white position noise added before the bank [m] (default 0)")
     replay.add_argument("--seed", type=int, default=0, help="seed of that noise (default 0)")

@@ -214,6 +214,17 @@ def test_a_typo_in_env_config_names_the_file(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_wrong_value_type_in_env_config_names_the_file(tmp_path):
+    """highway-env only fails on it when it builds the road (a 42-line TypeError before)."""
+    text = SCENARIO.read_text().replace("lanes_count = 3\n", 'lanes_count = "three"\n')
+    path = tmp_path / "wrong_type.toml"
+    path.write_text(text)
+    done = behavior_id("run", path, "--out", tmp_path / "o", "--no-progress")
+    one_line_error(done, f"{path}: env_config {{'lanes_count': 'three'")
+    assert "cannot build the road: TypeError" in done.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_folder_given_as_a_file_and_an_empty_file_say_so(tmp_path, capsys):
     assert main(["run", str(tmp_path)]) == 2
     err = capsys.readouterr().err

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from behavior_id.csv_formatting import csv_bytes
+from behavior_id.runtime.csv_formatting import csv_bytes
 
 
 def pandas_bytes(frame: pd.DataFrame) -> bytes:

@@ -39,7 +39,9 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
     from behavior_id.core.risk.risk_aware_planner import choose_action
 
     setting = scenario.lane_change[0]
-    shape = shapes(scenario, Path("results") / scenario.scenario, False)[setting.name]
+    # the lane-change shape of `behavior-id run`'s calibration cache (results/<scenario>/,
+    # as run's default output); a missing or outdated one is calibrated first, with its bar
+    shape = shapes(scenario, Path("results") / scenario.scenario, progress)[setting.name]
     env = BehaviorEnv(scenario.env, scenario.env_config, render_mode="rgb_array",
                       noise=scenario.noise[0].model(),
                       settings={**env_settings(scenario, setting), **FRAME},

@@ -139,6 +139,10 @@ def cells(study: SweepStudy, out: Path, progress: bool) -> list[SweepCell]:
     grid = []
     for path in study.scenarios:
         scenario = traffic.load(path, load_toml(path))
+        # the lane-change shapes are calibrated on the scenario's own episodes, whatever
+        # duration the sweep's cells run for (short cells hold too few lane changes)
+        folder = Path(study.calibrations) if study.calibrations else out / "calibration"
+        shape = traffic.shapes(scenario, folder / scenario.scenario, progress)
         if study.duration is not None:
             scenario = dataclasses.replace(scenario, duration=study.duration)
         names = [s.name for s in scenario.lane_change]
@@ -148,8 +152,6 @@ def cells(study: SweepStudy, out: Path, progress: bool) -> list[SweepCell]:
             missing = [w for w in wanted if w not in known]
             if missing:
                 raise ConfigError(f"{path}: no {group} {missing[0]!r} (known: {known})")
-        folder = Path(study.calibrations) if study.calibrations else out / "calibration"
-        shape = traffic.shapes(scenario, folder / scenario.scenario, progress)
         variants = []  # the scenario at each bank point, with the point's tags
         for point, coerced in points:
             try:
