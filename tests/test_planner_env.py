@@ -108,14 +108,13 @@ def test_frames_are_not_blank_under_the_dummy_video_driver():
     assert frame.std() > 10  # the road, the vehicles and the legend, not one flat colour
 
 
-def test_readme_planner_quick_start_runs_and_is_at_most_15_lines():
+def test_the_planner_quick_start_runs_and_is_at_most_15_lines():
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text[text.index("## Planners"):]
+    section = (Path(__file__).resolve().parents[1] / "docs" / "planners.md").read_text()
     code = section[section.index("```python") + len("```python"):section.index("```\n", 10)]
     assert len(code.strip().splitlines()) <= 15
-    exec(compile(code.replace("range(100)", "range(5)"), "README", "exec"), {})
+    exec(compile(code.replace("range(100)", "range(5)"), "docs/planners.md", "exec"), {})
 
 
 def test_equal_speeds_at_reset_read_no_collision_course():
