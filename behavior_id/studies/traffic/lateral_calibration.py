@@ -45,6 +45,17 @@ NOISE_FLOOR = 1e-6
 CHANGE_BOUNDS = {"stiffness": ((2 * np.pi / 30.0) ** 2, 1e3), "damping": (0.1, 1e3)}
 
 
+def within_change_bounds(stiffness: float, damping: float) -> bool:
+    """Whether a lane-change fit lies inside :data:`CHANGE_BOUNDS`.
+
+    The fit is made free first and refitted in the bounds only when it leaves them: a box
+    changes L-BFGS-B's path, so even a fit well inside it would move in its fourth digit, and
+    every calibration made before the bounds would no longer reproduce.
+    """
+    return (CHANGE_BOUNDS["stiffness"][0] <= stiffness <= CHANGE_BOUNDS["stiffness"][1]
+            and CHANGE_BOUNDS["damping"][0] <= damping <= CHANGE_BOUNDS["damping"][1])
+
+
 def segments_of(track: np.ndarray, step: np.ndarray, s: np.ndarray, d: np.ndarray,
                 lanes: LaneMap, dt: float, rule: PositionTruthRule) -> LateralSegments:
     """The lane-keeping and lane-change stretches of one road's tracks (grid rows)."""
@@ -87,7 +98,9 @@ def fit_segments(parts: Sequence[LateralSegments], dt: float
                        keep_time_constant_s=keep.time_constant,
                        keep_measurement_std_m=float(np.sqrt(keep.r)))
     if len(changing) >= MIN_LANE_CHANGES:
-        change = fit_lateral(changing, dt, bounds=CHANGE_BOUNDS)
+        change = fit_lateral(changing, dt)
+        if not within_change_bounds(change.stiffness, change.damping):
+            change = fit_lateral(changing, dt, bounds=CHANGE_BOUNDS)
         values.update(stiffness=change.stiffness, damping=change.damping,
                       change_noise=max(change.q, NOISE_FLOOR))
         reading.update(change_time_constant_s=change.time_constant,
