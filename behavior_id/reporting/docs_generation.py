@@ -41,6 +41,8 @@ from pathlib import Path
 
 BLOCK = re.compile(
     r"(<!-- generated: (?P<directive>.*?) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
+#: A Sphinx cross-reference such as :class:`~x.Y` or :mod:`.z`; the reference shows its target.
+SPHINX_ROLE = re.compile(r":(?:mod|class|func|attr|data|meth):`[~.]*([^`]+)`")
 #: What a table shows for a missing value (an en dash, as the result tables write it).
 NONE = "\u2013"
 
@@ -222,15 +224,19 @@ def cli_reference(parser: argparse.ArgumentParser) -> str:
                       if isinstance(a, argparse._SubParsersAction))
     helps = {a.dest: a.help for a in subparsers._choices_actions}
     for name, sub in subparsers.choices.items():
-        sub.formatter_class = _fixed_width
+        sub.formatter_class = _fixed_width(sub.formatter_class)
         chunks.append(f"### `behavior-id {name}`\n\n{helps.get(name, '')}\n\n```text\n"
                       f"{sub.format_help().rstrip()}\n```\n")
     return "\n".join(chunks)
 
 
-def _fixed_width(prog: str) -> argparse.HelpFormatter:
-    # the terminal's width would make the reference depend on who runs the command
-    return argparse.ArgumentDefaultsHelpFormatter(prog, width=100)
+def _fixed_width(formatter: type[argparse.HelpFormatter]
+                 ) -> Callable[[str], argparse.HelpFormatter]:
+    """The command's own help formatter at a fixed width.
+
+    The terminal's width would make the reference depend on who runs the command.
+    """
+    return lambda prog: formatter(prog, width=100)
 
 
 def attribute_docs(cls: type) -> dict[str, str]:
@@ -288,13 +294,14 @@ def dataclass_reference(cls: type, seen: set[type], heading: str = "####") -> st
     hints = typing.get_type_hints(cls)
     docs = attribute_docs(cls)
     summary = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+    summary = SPHINX_ROLE.sub(r"`\1`", summary)
     rows = [f"{heading} `{cls.__name__}`\n", f"{summary}\n", "| key | type | default | meaning |",
             "|---|---|---|---|"]
     nested: list[type] = []
     for field in dataclasses.fields(cls):
         if not field.init:
             continue
-        meaning = docs.get(field.name, "").replace("|", "\\|")
+        meaning = SPHINX_ROLE.sub(r"`\1`", docs.get(field.name, "")).replace("|", "\\|")
         kind = _type_text(hints[field.name]).replace("|", "\\|")
         rows.append(f"| `{field.name}` | `{kind}` | "
                     f"{_default_text(field)} | {meaning} |")
