@@ -19,12 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from behavior_id.core import argument_checks as check
+from behavior_id.core.filters.fused_step import bank_step, bank_step_parallel
 from behavior_id.core.filters.kalman import predict_kernel, update_kernel
 from behavior_id.core.filters.mixture import combine_kernel, log_weights_kernel
 from behavior_id.core.models.motion_model import N_PARAMS, MotionModel
 
 #: The maneuvers a bank's weights are reported for, in order (models are named by them).
 MANEUVERS = ("straight", "left", "right")
+
+#: Tracks from which a step runs on all of numba's threads (``NUMBA_NUM_THREADS``, or
+#: ``numba.set_num_threads``); below it, starting the threads costs more than they save.
+PARALLEL_TRACKS = 1000
 
 
 @dataclass(frozen=True)
@@ -117,6 +122,7 @@ class MMAEBank:
             log_w=np.full((n, m), -np.log(m)),
         )
         self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
+        self._fused = True  # False: the unfused reference kernels (tests, benchmark)
         self._refresh_buffers(np.zeros(n, dtype=bool))
 
     # -- stepping -------------------------------------------------------------------------------
@@ -132,7 +138,7 @@ class MMAEBank:
             ValueError: If ``z`` has the wrong shape, contains an infinite value, or a row is
                 only partly NaN.
         """
-        n, m = self.n_tracks, self.n_models
+        n = self.n_tracks
         z = check.float_array("z", z, [(n, 2)])
         if not np.isfinite(z).all():  # the detailed check only when something is off
             missing = np.isnan(z)
@@ -143,6 +149,35 @@ class MMAEBank:
                                  f"got {check.show(z[bad])}")
         if n == 0:
             return
+        if self._fused:
+            self._step_fused(z)
+        else:
+            self._step_unfused(z)
+
+    def _step_fused(self, z: np.ndarray) -> None:
+        """The step as one compiled pass over the tracks (:mod:`.fused_step`).
+
+        Every step writes fresh arrays, as the unfused step does, so an array read from the
+        bank (``x``, ``model_P``, ...) before a step keeps its values after it.
+        """
+        n, m = self.n_tracks, self.n_models
+        s = self.state
+        new = BankState(x=np.empty(s.x.shape), P=np.empty(s.P.shape), log_w=np.empty((n, m)))
+        log_lik, nis = np.empty((n, m)), np.empty((n, m))
+        x_mix, P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
+        kernel = bank_step_parallel if n >= PARALLEL_TRACKS else bank_step
+        kernel(s.x, s.P, s.log_w, self._params, self.Q, self.R, z, self.dt, self.weight_floor,
+               new.x, new.P, new.log_w, log_lik, nis, x_mix, P_mix, np.empty((n, m)))
+        self.state = new
+        self._log_lik, self._nis = log_lik, nis
+        self._x_mix, self._P_mix = x_mix, P_mix
+
+    def _step_unfused(self, z: np.ndarray) -> None:
+        """The step as four kernels over the whole bank: predict, update, weights, combine.
+
+        Kept as the reference the fused pass is tested and benchmarked against.
+        """
+        n, m = self.n_tracks, self.n_models
         s = self.state
         x_prior, P_prior = self._prior  # internal scratch, never exposed
         predict_kernel(s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4),

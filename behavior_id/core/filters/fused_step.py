@@ -1,0 +1,241 @@
+"""One compiled pass per bank step: predict, update, weights and combination, track by track.
+
+The unfused step (:mod:`.kalman`, :mod:`.mixture`) runs four kernels over the whole bank, and
+each writes its results to memory for the next to read back: the priors ``x-, P-`` (written by
+predict, read by update), the log-likelihoods (update -> weights) and the posteriors (update ->
+combine), about 3 KB of traffic per vehicle-step where 1 KB would do. Here one loop over the
+tracks does, for track ``t`` and its ``M`` models,
+
+    x-_j = f_j(x_j),  P-_j = F_j P_j F_j' + Q_j                           (EKF predict)
+    e = z - H x-_j,  E = H P-_j H' + R,  K = P-_j H' E^-1                 (update, Joseph form)
+    x+_j = x-_j + K e,  P+_j = (I - K H) P-_j (I - K H)' + K R K'
+    log L_j = -(e' E^-1 e + log det E + 2 log 2 pi) / 2
+    log w_j <- log w_j + log L_j - logsumexp_k(log w_k + log L_k)         (eqs 1-3)
+    x = sum_j w_j x+_j,  P = sum_j w_j [(x+_j - x)(x+_j - x)' + P+_j]    (eqs 4-5)
+
+with the priors held in registers only; everything a track needs is in a few cache lines.
+
+The arithmetic is that of the unfused kernels, operation for operation, so both give the same
+numbers (the tests compare them at 1e-12): the predict and update are the same scalar
+expressions (:func:`.kalman.predict_kernel`, :func:`.kalman.update_kernel`), and the weights
+follow :func:`.mixture.log_weights_kernel` step by step. What the fusion saves besides the
+traffic: the weights of the combination are the ``exp`` already taken by the logsumexp check
+(classic MMAE), instead of another ``np.exp`` pass over the bank; the model's Jacobian row and
+transition are evaluated together, so LLVM shares the row's ``sin``/``cos`` between its entries
+(the transition's ``sin`` has a different argument, ``pi u / L`` against ``(pi / L) u``, and is
+kept so the results stay bit for bit those of the unfused kernels).
+
+Tracks are independent (no sum runs across tracks), so :func:`bank_step_parallel` splits them
+over threads with ``prange`` and returns exactly the serial kernel's numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from behavior_id.core.filters.kalman import LOG_2PI
+from behavior_id.core.models.motion_model import lateral_row, lateral_velocity_next, speed_next
+
+
+@njit(inline="always")
+def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik, nis,
+                x_mix, P_mix, w):
+    """Advance track ``t`` of the bank (see :func:`bank_step`); inlined into both loops.
+
+    Inlined in numba's IR, so no arrays are passed through a call (a call with array
+    arguments costs reference-count updates, :mod:`.kalman`).
+    """
+    m = x.shape[1]
+    n_q = Q.shape[0]
+    z0, z1 = z[t, 0], z[t, 1]
+    missing = math.isnan(z0) or math.isnan(z1)
+    r00, r01, r11 = R[0, 0], 0.5 * (R[0, 1] + R[1, 0]), R[1, 1]
+    for j in range(m):
+        q = j % n_q
+        mode, amp, length, start, k_y, k_v = (p[t, j, 0], p[t, j, 1], p[t, j, 2], p[t, j, 3],
+                                              p[t, j, 4], p[t, j, 5])
+        slope, bend = p[t, j, 7], p[t, j, 8]
+        px, vx, py, vy = x[t, j, 0], x[t, j, 1], x[t, j, 2], x[t, j, 3]
+        # -- predict: x- = f(x), P- = F P F' + Q (as predict_kernel) --------------------------
+        a, b, c, d = lateral_row(mode, amp, length, start, k_y, k_v, slope, bend, px, vx, dt)
+        x0 = px + vx * dt
+        x1, e = speed_next(p[t, j, 6], vx, dt)
+        x2 = py + vy * dt
+        x3 = lateral_velocity_next(mode, amp, length, start, k_y, k_v, slope, bend, px, vx, py,
+                                   vy, dt)
+        p00, p01, p02, p03 = P[t, j, 0, 0], P[t, j, 0, 1], P[t, j, 0, 2], P[t, j, 0, 3]
+        p11, p12, p13 = P[t, j, 1, 1], P[t, j, 1, 2], P[t, j, 1, 3]
+        p22, p23, p33 = P[t, j, 2, 2], P[t, j, 2, 3], P[t, j, 3, 3]
+        m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
+        m10, m11, m12, m13 = e * p01, e * p11, e * p12, e * p13
+        m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
+        m30 = a * p00 + b * p01 + c * p02 + d * p03
+        m31 = a * p01 + b * p11 + c * p12 + d * p13
+        m32 = a * p02 + b * p12 + c * p22 + d * p23
+        m33 = a * p03 + b * p13 + c * p23 + d * p33
+        p00 = m00 + dt * m01 + Q[q, 0, 0]  # the prior P-, in registers from here on
+        p11 = e * m11 + Q[q, 1, 1]
+        p22 = m22 + dt * m23 + Q[q, 2, 2]
+        p33 = a * m30 + b * m31 + c * m32 + d * m33 + Q[q, 3, 3]
+        p01 = e * m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
+        p02 = m02 + dt * m03 + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
+        p03 = a * m00 + b * m01 + c * m02 + d * m03 + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0])
+        p12 = m12 + dt * m13 + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
+        p13 = a * m10 + b * m11 + c * m12 + d * m13 + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1])
+        p23 = a * m20 + b * m21 + c * m22 + d * m23 + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2])
+        if missing:  # no measurement: the prior is the posterior
+            x_out[t, j, 0], x_out[t, j, 1], x_out[t, j, 2], x_out[t, j, 3] = x0, x1, x2, x3
+            P_out[t, j, 0, 0], P_out[t, j, 1, 1] = p00, p11
+            P_out[t, j, 2, 2], P_out[t, j, 3, 3] = p22, p33
+            P_out[t, j, 0, 1] = P_out[t, j, 1, 0] = p01
+            P_out[t, j, 0, 2] = P_out[t, j, 2, 0] = p02
+            P_out[t, j, 0, 3] = P_out[t, j, 3, 0] = p03
+            P_out[t, j, 1, 2] = P_out[t, j, 2, 1] = p12
+            P_out[t, j, 1, 3] = P_out[t, j, 3, 1] = p13
+            P_out[t, j, 2, 3] = P_out[t, j, 3, 2] = p23
+            log_lik[t, j] = math.nan
+            nis[t, j] = math.nan
+            continue
+        # -- update, Joseph form (as update_kernel) --------------------------------------------
+        e0 = z0 - x0  # e = z - H x-
+        e1 = z1 - x2
+        s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
+        det = s00 * s11 - s01 * s01
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        k00 = p00 * i00 + p02 * i01  # K = P- H' E^-1
+        k01 = p00 * i01 + p02 * i11
+        k10 = p01 * i00 + p12 * i01
+        k11 = p01 * i01 + p12 * i11
+        k20 = p02 * i00 + p22 * i01
+        k21 = p02 * i01 + p22 * i11
+        k30 = p03 * i00 + p23 * i01
+        k31 = p03 * i01 + p23 * i11
+        x_out[t, j, 0] = x0 + k00 * e0 + k01 * e1  # x+ = x- + K e
+        x_out[t, j, 1] = x1 + k10 * e0 + k11 * e1
+        x_out[t, j, 2] = x2 + k20 * e0 + k21 * e1
+        x_out[t, j, 3] = x3 + k30 * e0 + k31 * e1
+        g00 = p00 - k00 * p00 - k01 * p02  # G = (I - K H) P-
+        g01 = p01 - k00 * p01 - k01 * p12
+        g02 = p02 - k00 * p02 - k01 * p22
+        g03 = p03 - k00 * p03 - k01 * p23
+        g10 = p01 - k10 * p00 - k11 * p02
+        g11 = p11 - k10 * p01 - k11 * p12
+        g12 = p12 - k10 * p02 - k11 * p22
+        g13 = p13 - k10 * p03 - k11 * p23
+        g20 = p02 - k20 * p00 - k21 * p02
+        g22 = p22 - k20 * p02 - k21 * p22
+        g23 = p23 - k20 * p03 - k21 * p23
+        g30 = p03 - k30 * p00 - k31 * p02
+        g32 = p23 - k30 * p02 - k31 * p22
+        g33 = p33 - k30 * p03 - k31 * p23
+        c00, c01 = r00 * k00 + r01 * k01, r01 * k00 + r11 * k01  # R k_s
+        c10, c11 = r00 * k10 + r01 * k11, r01 * k10 + r11 * k11
+        c20, c21 = r00 * k20 + r01 * k21, r01 * k20 + r11 * k21
+        c30, c31 = r00 * k30 + r01 * k31, r01 * k30 + r11 * k31
+        # P+ = G (I - K H)' + K R K'
+        P_out[t, j, 0, 0] = g00 - g00 * k00 - g02 * k01 + k00 * c00 + k01 * c01
+        P_out[t, j, 0, 1] = P_out[t, j, 1, 0] = g01 - g00 * k10 - g02 * k11 + k00 * c10 + k01 * c11
+        P_out[t, j, 0, 2] = P_out[t, j, 2, 0] = g02 - g00 * k20 - g02 * k21 + k00 * c20 + k01 * c21
+        P_out[t, j, 0, 3] = P_out[t, j, 3, 0] = g03 - g00 * k30 - g02 * k31 + k00 * c30 + k01 * c31
+        P_out[t, j, 1, 1] = g11 - g10 * k10 - g12 * k11 + k10 * c10 + k11 * c11
+        P_out[t, j, 1, 2] = P_out[t, j, 2, 1] = g12 - g10 * k20 - g12 * k21 + k10 * c20 + k11 * c21
+        P_out[t, j, 1, 3] = P_out[t, j, 3, 1] = g13 - g10 * k30 - g12 * k31 + k10 * c30 + k11 * c31
+        P_out[t, j, 2, 2] = g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21
+        P_out[t, j, 2, 3] = P_out[t, j, 3, 2] = g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31
+        P_out[t, j, 3, 3] = g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31
+        mahalanobis = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
+        nis[t, j] = mahalanobis
+        log_lik[t, j] = -0.5 * (mahalanobis + math.log(det) + 2.0 * LOG_2PI)
+    # -- log-weights, eqs (1)-(3) (as log_weights_kernel) -----------------------------------------
+    top = -math.inf
+    for j in range(m):
+        term = log_w[t, j] + log_lik[t, j]
+        missing |= math.isnan(term)  # numba's max() does not propagate NaN: test it
+        top = max(top, term)
+    if missing or top == -math.inf:  # no measurement or no usable information: prior kept
+        for j in range(m):
+            log_w_out[t, j] = log_w[t, j]
+    else:
+        total = 0.0
+        for j in range(m):
+            total += math.exp(log_w[t, j] + log_lik[t, j] - top)
+        lse = top + math.log(total)
+        check = 0.0
+        for j in range(m):
+            check += math.exp(log_w[t, j] + log_lik[t, j] - lse)
+        stable = abs(check - 1.0) > 1e-12  # |top| huge: subtract in two steps
+        log_total = math.log(total)
+        for j in range(m):
+            if stable:
+                post = (log_w[t, j] + log_lik[t, j] - top) - log_total
+            else:
+                post = log_w[t, j] + log_lik[t, j] - lse
+            if floor > 0.0:  # log(floor + (1 - M floor) w) = logaddexp(log floor, shrink + log w)
+                b = math.log1p(-m * floor) + post
+                log_floor = math.log(floor)
+                hi = max(log_floor, b)
+                post = hi + math.log1p(math.exp(-abs(log_floor - b)))
+            log_w_out[t, j] = post
+    # -- combination, eqs (4)-(5) (as combine_kernel) -----------------------------------------
+    for j in range(m):
+        w[t, j] = math.exp(log_w_out[t, j])  # the one exp per weight of the combination
+    s0 = s1 = s2 = s3 = 0.0  # x = sum_j w_j x+_j
+    for j in range(m):
+        s0 += w[t, j] * x_out[t, j, 0]
+        s1 += w[t, j] * x_out[t, j, 1]
+        s2 += w[t, j] * x_out[t, j, 2]
+        s3 += w[t, j] * x_out[t, j, 3]
+    x_mix[t, 0], x_mix[t, 1], x_mix[t, 2], x_mix[t, 3] = s0, s1, s2, s3
+    c00 = c01 = c02 = c03 = c11 = c12 = c13 = c22 = c23 = c33 = 0.0
+    for j in range(m):  # P = sum_j w_j [(x+_j - x)(x+_j - x)' + P+_j]
+        wj = w[t, j]
+        d0, d1 = x_out[t, j, 0] - s0, x_out[t, j, 1] - s1
+        d2, d3 = x_out[t, j, 2] - s2, x_out[t, j, 3] - s3
+        c00 += wj * (d0 * d0 + P_out[t, j, 0, 0])
+        c01 += wj * (d0 * d1 + P_out[t, j, 0, 1])
+        c02 += wj * (d0 * d2 + P_out[t, j, 0, 2])
+        c03 += wj * (d0 * d3 + P_out[t, j, 0, 3])
+        c11 += wj * (d1 * d1 + P_out[t, j, 1, 1])
+        c12 += wj * (d1 * d2 + P_out[t, j, 1, 2])
+        c13 += wj * (d1 * d3 + P_out[t, j, 1, 3])
+        c22 += wj * (d2 * d2 + P_out[t, j, 2, 2])
+        c23 += wj * (d2 * d3 + P_out[t, j, 2, 3])
+        c33 += wj * (d3 * d3 + P_out[t, j, 3, 3])
+    P_mix[t, 0, 0], P_mix[t, 1, 1], P_mix[t, 2, 2], P_mix[t, 3, 3] = c00, c11, c22, c33
+    P_mix[t, 0, 1] = P_mix[t, 1, 0] = c01
+    P_mix[t, 0, 2] = P_mix[t, 2, 0] = c02
+    P_mix[t, 0, 3] = P_mix[t, 3, 0] = c03
+    P_mix[t, 1, 2] = P_mix[t, 2, 1] = c12
+    P_mix[t, 1, 3] = P_mix[t, 3, 1] = c13
+    P_mix[t, 2, 3] = P_mix[t, 3, 2] = c23
+
+
+@njit(cache=True)
+def bank_step(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik, nis, x_mix,
+              P_mix, w):
+    """One MMAE step of ``n`` tracks of ``M`` models (module docstring), serially.
+
+    Args:
+        x, P, log_w, p: State (n, M, 4), (n, M, 4, 4), (n, M) and parameters (n, M, 9).
+        Q: (K, 4, 4); model j uses ``Q[j % K]``.
+        R: (2, 2).
+        z: (n, 2) measurements; a row with a NaN means none.
+        dt, floor: Sampling time [s] and weight floor in ``[0, 1/M)``.
+        x_out, P_out, log_w_out, log_lik, nis, x_mix, P_mix: Outputs (n, M, 4), (n, M, 4, 4),
+            (n, M), (n, M), (n, M), (n, 4), (n, 4, 4); must not alias the inputs.
+        w: Scratch (n, M): the weights ``exp(log_w_out)`` the combination used.
+    """
+    for t in range(x.shape[0]):
+        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
+                    nis, x_mix, P_mix, w)
+
+
+@njit(cache=True, parallel=True)
+def bank_step_parallel(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
+                       nis, x_mix, P_mix, w):
+    """:func:`bank_step` with the tracks split over numba's threads (same numbers)."""
+    for t in prange(x.shape[0]):
+        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
+                    nis, x_mix, P_mix, w)

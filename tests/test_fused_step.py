@@ -1,0 +1,98 @@
+"""The fused bank step (one compiled pass per step) against the unfused reference kernels."""
+
+from __future__ import annotations
+
+import helpers
+import numpy as np
+import pytest
+
+import behavior_id.core.filters.mmae_bank as mmae_bank
+from behavior_id.core.filters.imm import IMMBank, transition_matrix
+from behavior_id.core.filters.mmae_bank import MMAEBank
+from behavior_id.core.models.constant_velocity import ConstantVelocity
+from behavior_id.core.models.lane_change import SinusoidalLaneChange
+from behavior_id.core.models.lane_target import LaneTarget
+
+DT = 0.1
+KEYS = ("weights", "log_weights", "x", "P", "model_x", "model_P", "log_likelihood", "nis")
+
+
+def every_model_kind():
+    """Constant velocity, the three sinusoid Jacobians, lane targets, and braking."""
+    return [ConstantVelocity(),
+            SinusoidalLaneChange("left", 3.7, 60.0, 0.0),
+            SinusoidalLaneChange("right", 3.7, 60.0, 2.0, jacobian_form="printed"),
+            SinusoidalLaneChange("left", 3.7, 60.0, 1.0, jacobian_form="printed_unshifted"),
+            LaneTarget("straight", 3.7, 0.4, 1.2),
+            LaneTarget("left", 3.7, 0.4, 1.2, centre=0.5),
+            LaneTarget("right", 3.7, 0.3, 0.9, acceleration=-4.0)]
+
+
+def random_bank(rng, n, floor, kind="mmae"):
+    models = every_model_kind()
+    m = len(models)
+    x0 = np.array([0.0, 10.0, 0.0, 0.0]) + rng.normal(0.0, [2.0, 1.0, 0.5, 0.2], (n, 4))
+    P0 = np.stack([helpers.random_spd(rng, 4, 0.5) for _ in range(n)])
+    Q = np.stack([helpers.random_spd(rng, 4, 1e-2) for _ in range(m)])
+    R = helpers.random_spd(rng, 2, 0.05)
+    if kind == "imm":
+        return IMMBank(models, DT, Q, R, x0, P0, transition=transition_matrix(m, 0.95))
+    bank = MMAEBank(models, DT, Q, R, x0, P0, weight_floor=floor)
+    geometry = np.asarray(bank.model_params)[:, :, [3, 1, 7, 8]].copy()
+    lane_target = [j for j, model in enumerate(models) if isinstance(model, LaneTarget)]
+    geometry[:, lane_target, 2] = rng.normal(0.0, 0.05, (n, len(lane_target)))  # slope
+    geometry[:, lane_target, 3] = rng.normal(0.0, 1e-3, (n, len(lane_target)))  # bend
+    bank.set_lane_geometry(geometry)
+    return bank
+
+
+def run(bank, z):
+    out = []
+    for zk in z:
+        bank.step(zk)
+        out.append({key: np.array(getattr(bank, key)) for key in KEYS})
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("floor", [0.0, 1e-3])
+@pytest.mark.parametrize("kind", ["mmae", "imm"])
+def test_fused_step_equals_the_unfused_kernels(seed, floor, kind):
+    rng = np.random.default_rng(seed)
+    n, steps = 60, 40
+    z = np.array([0.0, 0.0]) + np.stack([rng.normal([10.0 * DT * k, 0.0], [1.0, 0.6], (n, 2))
+                                         for k in range(1, steps + 1)])
+    z[rng.random((steps, n)) < 0.1] = np.nan  # 10 % missing rows
+    unfused = random_bank(np.random.default_rng(seed), n, floor, kind)
+    fused = random_bank(np.random.default_rng(seed), n, floor, kind)
+    unfused._fused = False
+    for got, want in zip(run(fused, z), run(unfused, z), strict=True):
+        for key in KEYS:
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-12,
+                                       err_msg=key)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_threads_give_the_serial_numbers_bit_for_bit(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    n = 300
+    z = rng.normal([1.0, 0.0], [1.0, 0.6], (5, n, 2))
+    z[rng.random((5, n)) < 0.1] = np.nan
+    results = []
+    for threshold in (10**9, 1):
+        monkeypatch.setattr(mmae_bank, "PARALLEL_TRACKS", threshold)
+        results.append(run(random_bank(np.random.default_rng(seed), n, 1e-3), z))
+    for got, want in zip(*results, strict=True):
+        for key in KEYS:
+            np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+
+
+def test_an_array_kept_from_a_step_keeps_its_values():
+    bank = random_bank(np.random.default_rng(0), 20, 0.0)
+    bank.step(np.zeros((20, 2)))
+    kept = {key: getattr(bank, key) for key in KEYS}
+    copies = {key: np.array(value) for key, value in kept.items()}
+    for _ in range(3):
+        bank.step(np.ones((20, 2)))
+    for key in KEYS:
+        np.testing.assert_array_equal(kept[key], copies[key], err_msg=key)
