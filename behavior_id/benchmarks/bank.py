@@ -11,16 +11,28 @@ filterpy is an optional dependency (the ``bench`` and ``test`` extras); without 
 benchmark stops at once with one line (exit code 2) that says how to install it.
 
 The filterpy loop costs the same per track whatever n is (its filters are independent Python
-objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks.
+objects), so at large n it is timed on a subset of ``filterpy_tracks`` tracks. Half of that
+loop's time is ``scipy.stats.multivariate_normal.logpdf``, so a lean loop whose filters take
+the likelihood in closed form is timed too: the ratio to it is the one that does not flatter
+the bank.
+
+The bank runs its fused step (:mod:`behavior_id.core.filters.fused_step`) on one thread and on
+all of numba's threads (``numba.set_num_threads``; the bank only threads from
+:data:`~behavior_id.core.filters.mmae_bank.PARALLEL_TRACKS` tracks on), beside the unfused
+kernels it replaced (``unfused_*``, the bank before issue 17), in the same run. The phase shares
+``*_pct`` are of those unfused kernels, each timed alone against the unfused step: the fused
+pass has no phases to time.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -88,6 +100,19 @@ class _ModelKF(KalmanFilter):
         self.P = F @ self.P @ F.T + self.Q  # P- = F P F' + Q
 
 
+class _LeanKF(_ModelKF):
+    """:class:`_ModelKF` with the likelihood in closed form instead of scipy's ``logpdf``."""
+
+    @property
+    def likelihood(self) -> float:
+        # N(y; 0, S) for the 2 x 2 innovation covariance S: exp(-(y' S^-1 y) / 2) / (2 pi sqrt|S|)
+        y, S = self.y, self.S
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        m = (S[1, 1] * y[0] * y[0] - (S[0, 1] + S[1, 0]) * y[0] * y[1]
+             + S[0, 0] * y[1] * y[1]) / det
+        return max(math.exp(-0.5 * m) / (2.0 * math.pi * math.sqrt(det)), np.finfo(float).tiny)
+
+
 def _measurements(n: int, steps: int) -> np.ndarray:
     rng = np.random.default_rng(0)
     t = DT * np.arange(1, steps + 1)
@@ -108,6 +133,12 @@ def _mmae(n: int) -> MMAEBank:
     return MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
 
 
+def _unfused(n: int) -> MMAEBank:
+    bank = _mmae(n)
+    bank._fused = False  # the four kernels of the bank before the fused step
+    return bank
+
+
 def _imm(n: int) -> MMAEBank:
     return IMMBank(MODELS, DT, Q, R, X0, P0, n_tracks=n,
                    transition=transition_matrix(len(MODELS), IMM_STAY))
@@ -123,16 +154,20 @@ def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> fl
             bank.step(z[:, k])
             bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
 
-    make(1).step(z[:1, 0])  # compile outside the timing
+    make(n).step(z[:, 0])  # compile (the serial or the threaded kernel) outside the timing
     return _best_of(run)
 
 
-def time_filterpy(n: int, steps: int) -> float:
-    """Seconds for ``steps`` steps of a loop over ``n`` filterpy MMAEFilterBank objects."""
+def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
+    """Seconds for ``steps`` steps of a loop over ``n`` filterpy MMAEFilterBank objects.
+
+    ``lean``: the filters' likelihood in closed form (:class:`_LeanKF`), not scipy's.
+    """
     z = _measurements(n, steps)
+    kind = _LeanKF if lean else _ModelKF
 
     def run() -> None:
-        banks = [MMAEFilterBank([_ModelKF(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
+        banks = [MMAEFilterBank([kind(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
                  for _ in range(n)]
         for k in range(steps):
             for i, bank in enumerate(banks):
@@ -151,7 +186,7 @@ def footprint(kind: str, n: int, steps: int) -> None:
 
 
 def phase_shares(n: int, steps: int) -> dict[str, float]:
-    """Share of a bank step spent in each kernel, from timing the kernels one by one."""
+    """Share of an unfused bank step spent in each kernel, from timing them one by one."""
     m = len(MODELS)
     bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
     z = _measurements(n, 1)[:, 0]
@@ -172,7 +207,7 @@ def phase_shares(n: int, steps: int) -> dict[str, float]:
     }
     seconds = {name: _best_of(lambda f=f: [f() for _ in range(steps)]) for name, f in
                phases.items()}
-    total = time_bank(n, steps)
+    total = time_bank(n, steps, _unfused)
     shares = {f"{name}_pct": 100.0 * t / total for name, t in seconds.items()}
     shares["other_pct"] = 100.0 - sum(shares.values())
     return shares
@@ -189,17 +224,27 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         out_dir: Output folder.
 
     Returns:
-        One row per size with both rates, their ratio, the bank's phase shares and the peak
+        One row per size with the rates (the bank on all threads and on one, the unfused
+        bank, IMM, the filterpy loop and the lean one), their ratios, the unfused bank's
+        phase shares and the peak
         resident memory of each implementation, each in a fresh process
         (:mod:`behavior_id.runtime.peak_memory`; ``baseline_rss_mib`` is such a process that only
         imports this module).
     """
     rows = []
     baseline = baseline_mib(__name__)
+    threads = numba.get_num_threads()
     for n in sizes:
-        ours = n * steps / time_bank(n, steps)
         timed = min(n, filterpy_tracks)
         reference = timed * steps / time_filterpy(timed, steps)
+        lean = timed * steps / time_filterpy(timed, steps, lean=True)
+        unfused = n * steps / time_bank(n, steps, _unfused)
+        numba.set_num_threads(1)
+        try:
+            one_thread = n * steps / time_bank(n, steps)
+        finally:
+            numba.set_num_threads(threads)
+        ours = n * steps / time_bank(n, steps)
         imm = n * steps / time_bank(n, steps, _imm)
         rows.append({"n_tracks": n, "models": len(MODELS), "steps": steps,
                      "bank_vehicle_steps_per_s": ours,
@@ -209,7 +254,14 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "mmae_over_imm": ours / imm, "baseline_rss_mib": baseline,
                      "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
                      "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
-                     "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps)})
+                     "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps),
+                     "threads": threads, "bank_1thread_vehicle_steps_per_s": one_thread,
+                     "unfused_vehicle_steps_per_s": unfused,
+                     "over_unfused_1thread": one_thread / unfused,
+                     "over_unfused": ours / unfused,
+                     "lean_filterpy_vehicle_steps_per_s": lean,
+                     "speedup_over_lean": ours / lean,
+                     "speedup_1thread_over_lean": one_thread / lean})
     from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
     table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())

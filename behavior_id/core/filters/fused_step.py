@@ -40,8 +40,8 @@ from behavior_id.core.models.motion_model import lateral_row, lateral_velocity_n
 
 
 @njit(inline="always")
-def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik, nis,
-                x_mix, P_mix, w):
+def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
+                log_w_out, log_lik, nis, x_mix, P_mix, w):
     """Advance track ``t`` of the bank (see :func:`bank_step`); inlined into both loops.
 
     Inlined in numba's IR, so no arrays are passed through a call (a call with array
@@ -53,7 +53,7 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, 
     missing = math.isnan(z0) or math.isnan(z1)
     r00, r01, r11 = R[0, 0], 0.5 * (R[0, 1] + R[1, 0]), R[1, 1]
     for j in range(m):
-        q = j % n_q
+        q = j if n_q > 1 else 0  # Q[j % K] for K = 1 or M, without a division
         mode, amp, length, start, k_y, k_v = (p[t, j, 0], p[t, j, 1], p[t, j, 2], p[t, j, 3],
                                               p[t, j, 4], p[t, j, 5])
         slope, bend = p[t, j, 7], p[t, j, 8]
@@ -148,7 +148,9 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, 
         mahalanobis = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
         nis[t, j] = mahalanobis
         log_lik[t, j] = -0.5 * (mahalanobis + math.log(det) + 2.0 * LOG_2PI)
-    # -- log-weights, eqs (1)-(3) (as log_weights_kernel) -----------------------------------------
+    # -- log-weights, eqs (1)-(3) (as log_weights_kernel), and the weights w = exp(log w) ------
+    # The check's exp(u_j - lse) is exp(log w+_j) itself in the common case (classic MMAE, no
+    # huge |top|), so it is kept as the combination's weight instead of taken again.
     top = -math.inf
     for j in range(m):
         term = log_w[t, j] + log_lik[t, j]
@@ -157,30 +159,31 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, 
     if missing or top == -math.inf:  # no measurement or no usable information: prior kept
         for j in range(m):
             log_w_out[t, j] = log_w[t, j]
+            w[t, j] = math.exp(log_w[t, j])
     else:
         total = 0.0
         for j in range(m):
             total += math.exp(log_w[t, j] + log_lik[t, j] - top)
-        lse = top + math.log(total)
+        log_total = math.log(total)
+        lse = top + log_total  # logsumexp
         check = 0.0
         for j in range(m):
-            check += math.exp(log_w[t, j] + log_lik[t, j] - lse)
+            w[t, j] = math.exp(log_w[t, j] + log_lik[t, j] - lse)
+            check += w[t, j]
         stable = abs(check - 1.0) > 1e-12  # |top| huge: subtract in two steps
-        log_total = math.log(total)
         for j in range(m):
             if stable:
                 post = (log_w[t, j] + log_lik[t, j] - top) - log_total
             else:
                 post = log_w[t, j] + log_lik[t, j] - lse
             if floor > 0.0:  # log(floor + (1 - M floor) w) = logaddexp(log floor, shrink + log w)
-                b = math.log1p(-m * floor) + post
-                log_floor = math.log(floor)
+                b = shrink + post
                 hi = max(log_floor, b)
                 post = hi + math.log1p(math.exp(-abs(log_floor - b)))
             log_w_out[t, j] = post
+            if stable or floor > 0.0:
+                w[t, j] = math.exp(post)
     # -- combination, eqs (4)-(5) (as combine_kernel) -----------------------------------------
-    for j in range(m):
-        w[t, j] = math.exp(log_w_out[t, j])  # the one exp per weight of the combination
     s0 = s1 = s2 = s3 = 0.0  # x = sum_j w_j x+_j
     for j in range(m):
         s0 += w[t, j] * x_out[t, j, 0]
@@ -212,6 +215,12 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, 
     P_mix[t, 2, 3] = P_mix[t, 3, 2] = c23
 
 
+@njit(inline="always")
+def _floor_terms(m, floor):
+    """``log(1 - M floor)`` and ``log floor`` (``-inf`` without a floor), once per step."""
+    return math.log1p(-m * floor), math.log(floor) if floor > 0.0 else -math.inf
+
+
 @njit(cache=True)
 def bank_step(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik, nis, x_mix,
               P_mix, w):
@@ -227,15 +236,17 @@ def bank_step(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_l
             (n, M), (n, M), (n, M), (n, 4), (n, 4, 4); must not alias the inputs.
         w: Scratch (n, M): the weights ``exp(log_w_out)`` the combination used.
     """
+    shrink, log_floor = _floor_terms(x.shape[1], floor)
     for t in range(x.shape[0]):
-        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
-                    nis, x_mix, P_mix, w)
+        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
+                    log_w_out, log_lik, nis, x_mix, P_mix, w)
 
 
 @njit(cache=True, parallel=True)
 def bank_step_parallel(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
                        nis, x_mix, P_mix, w):
     """:func:`bank_step` with the tracks split over numba's threads (same numbers)."""
+    shrink, log_floor = _floor_terms(x.shape[1], floor)
     for t in prange(x.shape[0]):
-        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
-                    nis, x_mix, P_mix, w)
+        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
+                    log_w_out, log_lik, nis, x_mix, P_mix, w)
