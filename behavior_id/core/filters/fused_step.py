@@ -25,8 +25,8 @@ transition are evaluated together, so LLVM shares the row's ``sin``/``cos`` betw
 (the transition's ``sin`` has a different argument, ``pi u / L`` against ``(pi / L) u``, and is
 kept so the results stay bit for bit those of the unfused kernels).
 
-Tracks are independent (no sum runs across tracks), so :func:`bank_step_parallel` splits them
-over threads with ``prange`` and returns exactly the serial kernel's numbers.
+Tracks are independent (no sum of floats runs across tracks), so :func:`bank_step_parallel`
+splits them over threads with ``prange`` and returns exactly the serial kernel's numbers.
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out,
     n_q = Q.shape[0]
     z0, z1 = z[t, 0], z[t, 1]
     missing = math.isnan(z0) or math.isnan(z1)
+    # a row must be finite or all NaN; the caller raises on a bad one, outputs unused
+    bad = math.isnan(z0) != math.isnan(z1) or math.isinf(z0) or math.isinf(z1)
     r00, r01, r11 = R[0, 0], 0.5 * (R[0, 1] + R[1, 0]), R[1, 1]
     for j in range(m):
         q = j if n_q > 1 else 0  # Q[j % K] for K = 1 or M, without a division
@@ -213,6 +215,7 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out,
     P_mix[t, 1, 2] = P_mix[t, 2, 1] = c12
     P_mix[t, 1, 3] = P_mix[t, 3, 1] = c13
     P_mix[t, 2, 3] = P_mix[t, 3, 2] = c23
+    return 1 if bad else 0
 
 
 @njit(inline="always")
@@ -235,18 +238,29 @@ def bank_step(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_l
         x_out, P_out, log_w_out, log_lik, nis, x_mix, P_mix: Outputs (n, M, 4), (n, M, 4, 4),
             (n, M), (n, M), (n, M), (n, 4), (n, 4, 4); must not alias the inputs.
         w: Scratch (n, M): the weights ``exp(log_w_out)`` the combination used.
+
+    Returns:
+        The number of rows of ``z`` that are neither finite nor all NaN (then the outputs
+        are meaningless); checking them here spares the step a pass over ``z``.
     """
     shrink, log_floor = _floor_terms(x.shape[1], floor)
+    n_bad = 0
     for t in range(x.shape[0]):
-        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
+        n_bad += _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
                     log_w_out, log_lik, nis, x_mix, P_mix, w)
+    return n_bad
 
 
 @njit(cache=True, parallel=True)
 def bank_step_parallel(x, P, log_w, p, Q, R, z, dt, floor, x_out, P_out, log_w_out, log_lik,
                        nis, x_mix, P_mix, w):
-    """:func:`bank_step` with the tracks split over numba's threads (same numbers)."""
+    """:func:`bank_step` with the tracks split over numba's threads (same numbers).
+
+    The only sum across tracks is the count of bad rows, an integer.
+    """
     shrink, log_floor = _floor_terms(x.shape[1], floor)
+    n_bad = 0
     for t in prange(x.shape[0]):
-        _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
+        n_bad += _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out, P_out,
                     log_w_out, log_lik, nis, x_mix, P_mix, w)
+    return n_bad

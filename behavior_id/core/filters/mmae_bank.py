@@ -53,6 +53,16 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return view
 
 
+def _reject_bad_rows(z: np.ndarray) -> None:
+    """Raise on the first row of ``z`` that is neither finite nor all NaN, if there is one."""
+    missing = np.isnan(z)
+    partial = missing.any(axis=1) & ~missing.all(axis=1)
+    if partial.any() or np.isinf(z).any():
+        bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
+        raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
+                         f"got {check.show(z[bad])}")
+
+
 class MMAEBank:
     """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
 
@@ -139,20 +149,16 @@ class MMAEBank:
                 only partly NaN.
         """
         n = self.n_tracks
-        z = check.float_array("z", z, [(n, 2)])
-        if not np.isfinite(z).all():  # the detailed check only when something is off
-            missing = np.isnan(z)
-            partial = missing.any(axis=1) & ~missing.all(axis=1)
-            if partial.any() or np.isinf(z).any():
-                bad = int(np.flatnonzero(partial | np.isinf(z).any(axis=1))[0])
-                raise ValueError(f"z row {bad} must be finite or all NaN (no measurement); "
-                                 f"got {check.show(z[bad])}")
+        if not (type(z) is np.ndarray and z.dtype == np.float64 and z.shape == (n, 2)):
+            z = check.float_array("z", z, [(n, 2)])
         if n == 0:
             return
         if self._fused:
-            self._step_fused(z)
-        else:
-            self._step_unfused(z)
+            self._step_fused(z)  # checks z's rows in its pass
+            return
+        if not np.isfinite(z).all():  # the detailed check only when something is off
+            _reject_bad_rows(z)
+        self._step_unfused(z)
 
     def _step_fused(self, z: np.ndarray) -> None:
         """The step as one compiled pass over the tracks (:mod:`.fused_step`).
@@ -166,8 +172,10 @@ class MMAEBank:
         log_lik, nis = np.empty((n, m)), np.empty((n, m))
         x_mix, P_mix = np.empty((n, 4)), np.empty((n, 4, 4))
         kernel = bank_step_parallel if n >= PARALLEL_TRACKS else bank_step
-        kernel(s.x, s.P, s.log_w, self._params, self.Q, self.R, z, self.dt, self.weight_floor,
-               new.x, new.P, new.log_w, log_lik, nis, x_mix, P_mix, np.empty((n, m)))
+        if kernel(s.x, s.P, s.log_w, self._params, self.Q, self.R, z, self.dt,
+                  self.weight_floor, new.x, new.P, new.log_w, log_lik, nis, x_mix, P_mix,
+                  np.empty((n, m))):
+            _reject_bad_rows(z)  # before anything is kept
         self.state = new
         self._log_lik, self._nis = log_lik, nis
         self._x_mix, self._P_mix = x_mix, P_mix
