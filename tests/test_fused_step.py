@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
 import helpers
 import numpy as np
 import pytest
@@ -96,3 +99,22 @@ def test_an_array_kept_from_a_step_keeps_its_values():
         bank.step(np.ones((20, 2)))
     for key in KEYS:
         np.testing.assert_array_equal(kept[key], copies[key], err_msg=key)
+
+
+def step_threaded_bank(n: int) -> np.ndarray:
+    """A few threaded steps of a fresh bank (run in a forked worker too)."""
+    mmae_bank.PARALLEL_TRACKS = 1
+    bank = random_bank(np.random.default_rng(1), n, 0.0)
+    for _ in range(3):
+        bank.step(np.zeros((n, 2)))
+    return np.array(bank.x)
+
+
+def test_a_forked_worker_steps_threaded_banks_after_its_parent_did(monkeypatch):
+    """The process pool forks its workers; GNU OpenMP would kill them (numba's default here)."""
+    monkeypatch.setattr(mmae_bank, "PARALLEL_TRACKS", 1)
+    want = step_threaded_bank(50)
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        np.testing.assert_array_equal(pool.submit(step_threaded_bank, 50).result(timeout=120),
+                                      want)
