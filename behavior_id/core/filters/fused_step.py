@@ -18,12 +18,16 @@ with the priors held in registers only; everything a track needs is in a few cac
 The arithmetic is that of the unfused kernels, operation for operation, so both give the same
 numbers (the tests compare them at 1e-12): the predict and update are the same scalar
 expressions (:func:`.kalman.predict_kernel`, :func:`.kalman.update_kernel`), and the weights
-follow :func:`.mixture.log_weights_kernel` step by step. What the fusion saves besides the
-traffic: the weights of the combination are the ``exp`` already taken by the logsumexp check
-(classic MMAE), instead of another ``np.exp`` pass over the bank; the model's Jacobian row and
-transition are evaluated together, so LLVM shares the row's ``sin``/``cos`` between its entries
-(the transition's ``sin`` has a different argument, ``pi u / L`` against ``(pi / L) u``, and is
-kept so the results stay bit for bit those of the unfused kernels).
+follow :func:`.mixture.log_weights_kernel` step by step. The one difference: the combination's
+weights come from the compiled ``exp``, not ``np.exp``, which may differ in the last bit. Where
+the logsumexp check has already taken ``exp(log w+_j)`` (classic MMAE, no huge ``|top|``), that
+value is the weight, so the step takes 6 ``exp`` per track of 3 models instead of 9. Sharing one
+``sin`` between a sinusoid's transition (``sin(pi u / L)``) and its Jacobian row
+(``sin((pi / L) u)``), one division per inverse, or the weights in linear space would save more
+but change the last digits, and with them the committed results of the demo.
+
+The pass also checks the rows of ``z`` (finite, or all NaN for no measurement) and returns the
+count of bad ones, so a valid ``z`` costs no pass of its own.
 
 Tracks are independent (no sum of floats runs across tracks), so :func:`bank_step_parallel`
 splits them over threads with ``prange`` and returns exactly the serial kernel's numbers.
