@@ -39,13 +39,16 @@ def random_bank(rng, n, floor, kind="mmae"):
     Q = np.stack([helpers.random_spd(rng, 4, 1e-2) for _ in range(m)])
     R = helpers.random_spd(rng, 2, 0.05)
     if kind == "imm":
-        return IMMBank(models, DT, Q, R, x0, P0, transition=transition_matrix(m, 0.95))
+        bank = IMMBank(models, DT, Q, R, x0, P0, transition=transition_matrix(m, 0.95))
+        bank.fused = True  # opt-in (mmae_bank.FUSED)
+        return bank
     bank = MMAEBank(models, DT, Q, R, x0, P0, weight_floor=floor)
     geometry = np.asarray(bank.model_params)[:, :, [3, 1, 7, 8]].copy()
     lane_target = [j for j, model in enumerate(models) if isinstance(model, LaneTarget)]
     geometry[:, lane_target, 2] = rng.normal(0.0, 0.05, (n, len(lane_target)))  # slope
     geometry[:, lane_target, 3] = rng.normal(0.0, 1e-3, (n, len(lane_target)))  # bend
     bank.set_lane_geometry(geometry)
+    bank.fused = True  # opt-in (mmae_bank.FUSED)
     return bank
 
 
@@ -68,7 +71,7 @@ def test_fused_step_equals_the_unfused_kernels(seed, floor, kind):
     z[rng.random((steps, n)) < 0.1] = np.nan  # 10 % missing rows
     unfused = random_bank(np.random.default_rng(seed), n, floor, kind)
     fused = random_bank(np.random.default_rng(seed), n, floor, kind)
-    unfused._fused = False
+    unfused.fused = False
     for got, want in zip(run(fused, z), run(unfused, z), strict=True):
         for key in KEYS:
             np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-12,

@@ -130,18 +130,22 @@ def _best_of(fn: Callable[[], None]) -> float:
 
 
 def _mmae(n: int) -> MMAEBank:
-    return MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+    bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+    bank.fused = True  # the fused pass (opt-in: mmae_bank.FUSED)
+    return bank
 
 
 def _unfused(n: int) -> MMAEBank:
     bank = _mmae(n)
-    bank._fused = False  # the four kernels of the bank before the fused step
+    bank.fused = False  # the four kernels of the bank before the fused step
     return bank
 
 
 def _imm(n: int) -> MMAEBank:
-    return IMMBank(MODELS, DT, Q, R, X0, P0, n_tracks=n,
+    bank = IMMBank(MODELS, DT, Q, R, X0, P0, n_tracks=n,
                    transition=transition_matrix(len(MODELS), IMM_STAY))
+    bank.fused = True  # like the MMAE bank it is compared with
+    return bank
 
 
 def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:

@@ -63,6 +63,15 @@ def _reject_bad_rows(z: np.ndarray) -> None:
                          f"got {check.show(z[bad])}")
 
 
+#: Whether a new bank steps with the fused pass (:mod:`.fused_step`) or with the four unfused
+#: kernels. Off by default for now: the fused combination takes its weights from numba's
+#: ``exp`` where the unfused one calls ``np.exp``, which moves the combined ``x`` and ``P`` in
+#: their last bit; the traffic runs' ``risk_events.csv`` writes some float columns at full
+#: precision, so the committed highway-env tables would no longer rerun byte for byte. Every
+#: decision (weights, detection times) is bit-identical. A bank's ``fused`` attribute switches
+#: it (``behavior-id benchmark`` times both).
+FUSED = False
+
 class MMAEBank:
     """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
 
@@ -76,6 +85,11 @@ class MMAEBank:
         P0: Initial covariance ``(4, 4)`` or ``(n, 4, 4)``.
         weight_floor: Lower bound on every weight, ``0 <= floor < 1/M`` (0: classic MMAE).
         n_tracks: Number of tracks (0 or more) when ``x0`` and ``P0`` are given for one track.
+
+    Attributes:
+        fused: Step with the fused compiled pass (:mod:`.fused_step`, threads above
+            :data:`PARALLEL_TRACKS` tracks) instead of the four unfused kernels; starts as
+            :data:`FUSED`. Both give the same weights bit for bit.
 
     Raises:
         ValueError: On a wrong shape, a non-finite value, a non-symmetric or non-PSD covariance
@@ -132,7 +146,7 @@ class MMAEBank:
             log_w=np.full((n, m), -np.log(m)),
         )
         self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
-        self._fused = True  # False: the unfused reference kernels (tests, benchmark)
+        self.fused = FUSED  # the fused pass, or the unfused reference kernels
         self._refresh_buffers(np.zeros(n, dtype=bool))
 
     # -- stepping -------------------------------------------------------------------------------
@@ -153,7 +167,7 @@ class MMAEBank:
             z = check.float_array("z", z, [(n, 2)])
         if n == 0:
             return
-        if self._fused:
+        if self.fused:
             self._step_fused(z)  # checks z's rows in its pass
             return
         if not np.isfinite(z).all():  # the detailed check only when something is off
