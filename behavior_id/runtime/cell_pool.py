@@ -125,8 +125,8 @@ def run_cells(function: Callable[[Any], dict[str, Any]], cells: Sequence[Any],
     paths = [store / f"{key}.json" for key in keys]
     rows = [_kept(path) for path in paths]
     todo = [i for i, row in enumerate(rows) if row is None]
-    bar = tqdm(total=len(cells), initial=len(cells) - len(todo), desc=desc, unit=unit,
-               disable=not progress, smoothing=0.1)
+    bar = progress_bar(total=len(cells), initial=len(cells) - len(todo), desc=desc, unit=unit,
+                       disable=not progress, smoothing=0.1)
 
     def finish(i: int, row: dict[str, Any]) -> None:
         text = json.dumps(row, sort_keys=True)
@@ -196,6 +196,25 @@ def _sigint_held_back(then_raise: bool = True) -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
     if caught and then_raise:
         raise KeyboardInterrupt
+
+
+def progress_bar(**options: Any) -> tqdm:
+    """A tqdm bar (``options`` as tqdm's) that a Ctrl-C cannot leave half made.
+
+    tqdm draws the bar inside its constructor; a Ctrl-C that lands after the drawing and
+    before the constructor returns would leave a bar that nobody closes, so the interrupt's
+    one-line message would be printed on the bar's line. Here the interrupt is held back while
+    the bar is made, and raised once it is closed (its line ended).
+    """
+    bar = None
+    try:
+        with _sigint_held_back():
+            bar = tqdm(**options)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        raise
+    return bar
 
 
 @contextmanager

@@ -23,11 +23,10 @@ from collections.abc import Iterator
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.tracking.maneuver_bank import LaneChangeShape
-from behavior_id.runtime.cell_pool import local_pool
+from behavior_id.runtime.cell_pool import local_pool, progress_bar
 from behavior_id.studies.traffic.identification import identify
 from behavior_id.studies.traffic.risk import RiskRecorder
 from behavior_id.studies.traffic.simulation import Episode, record
@@ -92,14 +91,15 @@ def identified(scenario: Scenario, setting: LaneChangeSetting, seeds: int,
     if workers == 1 or seeds == 1:
         recordings = record(scenario, setting, list(range(seeds)), progress)
         cells = [(rec, k) for rec in recordings for k in range(len(scenario.noise))]
-        with tqdm(cells, desc=f"{label} identify", unit="cell", disable=not progress) as bar:
+        with progress_bar(iterable=cells, desc=f"{label} identify", unit="cell",
+                          disable=not progress) as bar:
             for episode, k in bar:
                 yield (episode, k, *identify_cell(scenario, episode, k, shape))
         return
     # the bar is closed (its line ended) whatever stops the loop
     with (local_pool(min(workers, seeds)) as pool,
-          tqdm(total=seeds, desc=f"{label} simulate and identify", unit="episode",
-               disable=not progress) as bar):
+          progress_bar(total=seeds, desc=f"{label} simulate and identify", unit="episode",
+                       disable=not progress) as bar):
         futures = [pool.submit(_seed_cells, scenario, setting, seed, shape)
                    for seed in range(seeds)]
         for future in futures:
