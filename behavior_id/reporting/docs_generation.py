@@ -105,15 +105,20 @@ def filtered_table(text: str, where: dict[str, set[str]], drop: list[str], sourc
     return "\n".join(out + lines[end:]) + "\n"
 
 
-def _include(argument: str, root: Path) -> str:
+def _clauses(directive: str, argument: str, root: Path, known: tuple[str, ...]
+             ) -> tuple[str, Path, dict[str, set[str]], dict[str, list[str]]]:
+    """Parse ``PATH; where C=V|V, C=V; WORD A, B``: the file, its ``where`` and other clauses.
+
+    Raises:
+        DocsError: If the file is missing, a clause unknown or a condition malformed.
+    """
     parts = [p.strip() for p in argument.split(";")]
     path = root / parts[0]
     if not path.is_file():
         raise DocsError(f"{parts[0]}: no such file (the command that makes it is named beside "
                         f"the block)")
-    text = path.read_text()
     where: dict[str, set[str]] = {}
-    drop: list[str] = []
+    lists: dict[str, list[str]] = {}
     for part in parts[1:]:
         word, _, rest = part.partition(" ")
         if word == "where":
@@ -122,47 +127,38 @@ def _include(argument: str, root: Path) -> str:
                 if not sep:
                     raise DocsError(f"where {condition.strip()!r}: expected COLUMN=VALUE")
                 where[column.strip()] = {v.strip() for v in values.split("|")}
-        elif word == "drop":
-            drop = [c.strip() for c in rest.split(",")]
+        elif word in known:
+            lists[word] = [c.strip() for c in rest.split(",")]
         else:
-            raise DocsError(f"include {argument!r}: unknown clause {word!r} (known: where, "
-                            f"drop)")
+            raise DocsError(f"{directive} {argument!r}: unknown clause {word!r} (known: "
+                            f"{', '.join(('where', *known))})")
+    return parts[0], path, where, lists
+
+
+def _include(argument: str, root: Path) -> str:
+    name, path, where, lists = _clauses("include", argument, root, ("drop",))
+    text = path.read_text()
+    drop = lists.get("drop", [])
     if where or drop:
-        text = filtered_table(text, where, drop, parts[0])
+        text = filtered_table(text, where, drop, name)
     return text if text.endswith("\n") else text + "\n"
 
 
 def _csv(argument: str, root: Path) -> str:
     import pandas as pd
 
-    parts = [p.strip() for p in argument.split(";")]
-    path = root / parts[0]
-    if not path.is_file():
-        raise DocsError(f"{parts[0]}: no such file (the command that makes it is named beside "
-                        f"the block)")
+    name, path, where, lists = _clauses("csv", argument, root, ("columns",))
     frame = pd.read_csv(path)
-    for part in parts[1:]:
-        word, _, rest = part.partition(" ")
-        if word == "where":
-            for condition in rest.split(","):
-                column, sep, values = condition.partition("=")
-                column = column.strip()
-                if not sep:
-                    raise DocsError(f"where {condition.strip()!r}: expected COLUMN=VALUE")
-                if column not in frame.columns:
-                    raise DocsError(f"{parts[0]}: no column {column!r}")
-                frame = frame[frame[column].astype(str).isin(
-                    {v.strip() for v in values.split("|")})]
-        elif word == "columns":
-            names = [c.strip() for c in rest.split(",")]
-            missing = [c for c in names if c not in frame.columns]
-            if missing:
-                raise DocsError(f"{parts[0]}: no column {missing[0]!r} (columns: "
-                                f"{', '.join(frame.columns)})")
-            frame = frame[names]
-        else:
-            raise DocsError(f"csv {argument!r}: unknown clause {word!r} (known: where, "
-                            f"columns)")
+    for column, values in where.items():
+        if column not in frame.columns:
+            raise DocsError(f"{name}: no column {column!r}")
+        frame = frame[frame[column].astype(str).isin(values)]
+    if "columns" in lists:
+        missing = [c for c in lists["columns"] if c not in frame.columns]
+        if missing:
+            raise DocsError(f"{name}: no column {missing[0]!r} (columns: "
+                            f"{', '.join(frame.columns)})")
+        frame = frame[lists["columns"]]
 
     def cell(value: object) -> str:
         if isinstance(value, float):

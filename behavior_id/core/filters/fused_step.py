@@ -41,7 +41,7 @@ import os
 import numba
 from numba import njit, prange
 
-from behavior_id.core.filters.kalman import LOG_2PI
+from behavior_id.core.filters.kalman import LOG_2PI, joseph_update, write_update
 from behavior_id.core.models.motion_model import lateral_row, lateral_velocity_next, speed_next
 
 # numba picks its threading layer at the first threaded launch: TBB if installed, else OpenMP.
@@ -102,68 +102,19 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out,
         p13 = a * m10 + b * m11 + c * m12 + d * m13 + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1])
         p23 = a * m20 + b * m21 + c * m22 + d * m23 + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2])
         if missing:  # no measurement: the prior is the posterior
-            x_out[t, j, 0], x_out[t, j, 1], x_out[t, j, 2], x_out[t, j, 3] = x0, x1, x2, x3
-            P_out[t, j, 0, 0], P_out[t, j, 1, 1] = p00, p11
-            P_out[t, j, 2, 2], P_out[t, j, 3, 3] = p22, p33
-            P_out[t, j, 0, 1] = P_out[t, j, 1, 0] = p01
-            P_out[t, j, 0, 2] = P_out[t, j, 2, 0] = p02
-            P_out[t, j, 0, 3] = P_out[t, j, 3, 0] = p03
-            P_out[t, j, 1, 2] = P_out[t, j, 2, 1] = p12
-            P_out[t, j, 1, 3] = P_out[t, j, 3, 1] = p13
-            P_out[t, j, 2, 3] = P_out[t, j, 3, 2] = p23
+            write_update(x_out[t, j], P_out[t, j], (x0, x1, x2, x3, p00, p01, p02, p03, p11,
+                                                     p12, p13, p22, p23, p33))
             log_lik[t, j] = math.nan
             nis[t, j] = math.nan
             continue
         # -- update, Joseph form (as update_kernel) --------------------------------------------
         e0 = z0 - x0  # e = z - H x-
         e1 = z1 - x2
-        s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
-        det = s00 * s11 - s01 * s01
-        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-        k00 = p00 * i00 + p02 * i01  # K = P- H' E^-1
-        k01 = p00 * i01 + p02 * i11
-        k10 = p01 * i00 + p12 * i01
-        k11 = p01 * i01 + p12 * i11
-        k20 = p02 * i00 + p22 * i01
-        k21 = p02 * i01 + p22 * i11
-        k30 = p03 * i00 + p23 * i01
-        k31 = p03 * i01 + p23 * i11
-        x_out[t, j, 0] = x0 + k00 * e0 + k01 * e1  # x+ = x- + K e
-        x_out[t, j, 1] = x1 + k10 * e0 + k11 * e1
-        x_out[t, j, 2] = x2 + k20 * e0 + k21 * e1
-        x_out[t, j, 3] = x3 + k30 * e0 + k31 * e1
-        g00 = p00 - k00 * p00 - k01 * p02  # G = (I - K H) P-
-        g01 = p01 - k00 * p01 - k01 * p12
-        g02 = p02 - k00 * p02 - k01 * p22
-        g03 = p03 - k00 * p03 - k01 * p23
-        g10 = p01 - k10 * p00 - k11 * p02
-        g11 = p11 - k10 * p01 - k11 * p12
-        g12 = p12 - k10 * p02 - k11 * p22
-        g13 = p13 - k10 * p03 - k11 * p23
-        g20 = p02 - k20 * p00 - k21 * p02
-        g22 = p22 - k20 * p02 - k21 * p22
-        g23 = p23 - k20 * p03 - k21 * p23
-        g30 = p03 - k30 * p00 - k31 * p02
-        g32 = p23 - k30 * p02 - k31 * p22
-        g33 = p33 - k30 * p03 - k31 * p23
-        c00, c01 = r00 * k00 + r01 * k01, r01 * k00 + r11 * k01  # R k_s
-        c10, c11 = r00 * k10 + r01 * k11, r01 * k10 + r11 * k11
-        c20, c21 = r00 * k20 + r01 * k21, r01 * k20 + r11 * k21
-        c30, c31 = r00 * k30 + r01 * k31, r01 * k30 + r11 * k31
-        # P+ = G (I - K H)' + K R K'
-        P_out[t, j, 0, 0] = g00 - g00 * k00 - g02 * k01 + k00 * c00 + k01 * c01
-        P_out[t, j, 0, 1] = P_out[t, j, 1, 0] = g01 - g00 * k10 - g02 * k11 + k00 * c10 + k01 * c11
-        P_out[t, j, 0, 2] = P_out[t, j, 2, 0] = g02 - g00 * k20 - g02 * k21 + k00 * c20 + k01 * c21
-        P_out[t, j, 0, 3] = P_out[t, j, 3, 0] = g03 - g00 * k30 - g02 * k31 + k00 * c30 + k01 * c31
-        P_out[t, j, 1, 1] = g11 - g10 * k10 - g12 * k11 + k10 * c10 + k11 * c11
-        P_out[t, j, 1, 2] = P_out[t, j, 2, 1] = g12 - g10 * k20 - g12 * k21 + k10 * c20 + k11 * c21
-        P_out[t, j, 1, 3] = P_out[t, j, 3, 1] = g13 - g10 * k30 - g12 * k31 + k10 * c30 + k11 * c31
-        P_out[t, j, 2, 2] = g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21
-        P_out[t, j, 2, 3] = P_out[t, j, 3, 2] = g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31
-        P_out[t, j, 3, 3] = g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31
-        mahalanobis = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
-        nis[t, j] = mahalanobis
-        log_lik[t, j] = -0.5 * (mahalanobis + math.log(det) + 2.0 * LOG_2PI)
+        u = joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33,
+                          r00, r01, r11, e0, e1)
+        write_update(x_out[t, j], P_out[t, j], u)
+        nis[t, j] = u[14]
+        log_lik[t, j] = -0.5 * (u[14] + u[15] + 2.0 * LOG_2PI)
     # -- log-weights, eqs (1)-(3) (as log_weights_kernel), and the weights w = exp(log w) ------
     # The check's exp(u_j - lse) is exp(log w+_j) itself in the common case (classic MMAE, no
     # huge |top|), so it is kept as the combination's weight instead of taken again.

@@ -92,6 +92,81 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
                                            + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2]))
 
 
+@njit(inline="always")
+def joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33,
+                  r00, r01, r11, e0, e1):
+    """One filter's update by a position measurement with innovation ``(e0, e1)``, in scalars.
+
+    ``P-`` is given by its upper triangle, ``R`` symmetric. Inlined into the kernels that call
+    it (the bank's unfused update and the fused step), so both compute the same operations in
+    the same order.
+
+    Returns:
+        ``x+`` (4 values), the upper triangle of ``P+`` (``00 01 02 03 11 12 13 22 23 33``),
+        the Mahalanobis distance ``e' E^-1 e`` and ``log det E``.
+    """
+    s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
+    det = s00 * s11 - s01 * s01
+    i00, i01, i11 = s11 / det, -s01 / det, s00 / det  # E^-1, closed form for 2 x 2
+    # K = P- H' E^-1
+    k00 = p00 * i00 + p02 * i01
+    k01 = p00 * i01 + p02 * i11
+    k10 = p01 * i00 + p12 * i01
+    k11 = p01 * i01 + p12 * i11
+    k20 = p02 * i00 + p22 * i01
+    k21 = p02 * i01 + p22 * i11
+    k30 = p03 * i00 + p23 * i01
+    k31 = p03 * i01 + p23 * i11
+    # G = (I - K H) P-; only the entries used below
+    g00 = p00 - k00 * p00 - k01 * p02
+    g01 = p01 - k00 * p01 - k01 * p12
+    g02 = p02 - k00 * p02 - k01 * p22
+    g03 = p03 - k00 * p03 - k01 * p23
+    g10 = p01 - k10 * p00 - k11 * p02
+    g11 = p11 - k10 * p01 - k11 * p12
+    g12 = p12 - k10 * p02 - k11 * p22
+    g13 = p13 - k10 * p03 - k11 * p23
+    g20 = p02 - k20 * p00 - k21 * p02
+    g22 = p22 - k20 * p02 - k21 * p22
+    g23 = p23 - k20 * p03 - k21 * p23
+    g30 = p03 - k30 * p00 - k31 * p02
+    g32 = p23 - k30 * p02 - k31 * p22
+    g33 = p33 - k30 * p03 - k31 * p23
+    # (K R)' rows: c_s = R k_s
+    c00, c01 = r00 * k00 + r01 * k01, r01 * k00 + r11 * k01
+    c10, c11 = r00 * k10 + r01 * k11, r01 * k10 + r11 * k11
+    c20, c21 = r00 * k20 + r01 * k21, r01 * k20 + r11 * k21
+    c30, c31 = r00 * k30 + r01 * k31, r01 * k30 + r11 * k31
+    m = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
+    return (x0 + k00 * e0 + k01 * e1, x1 + k10 * e0 + k11 * e1,  # x+ = x- + K e
+            x2 + k20 * e0 + k21 * e1, x3 + k30 * e0 + k31 * e1,
+            # P+ = G (I - K H)' + K R K'  (Joseph form)
+            g00 - g00 * k00 - g02 * k01 + k00 * c00 + k01 * c01,
+            g01 - g00 * k10 - g02 * k11 + k00 * c10 + k01 * c11,
+            g02 - g00 * k20 - g02 * k21 + k00 * c20 + k01 * c21,
+            g03 - g00 * k30 - g02 * k31 + k00 * c30 + k01 * c31,
+            g11 - g10 * k10 - g12 * k11 + k10 * c10 + k11 * c11,
+            g12 - g10 * k20 - g12 * k21 + k10 * c20 + k11 * c21,
+            g13 - g10 * k30 - g12 * k31 + k10 * c30 + k11 * c31,
+            g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21,
+            g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31,
+            g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31,
+            m, math.log(det))
+
+
+@njit(inline="always")
+def write_update(out_x, out_P, u):
+    """Write :func:`joseph_update`'s ``x+`` and ``P+`` (its first 14 values) into a row."""
+    out_x[0], out_x[1], out_x[2], out_x[3] = u[0], u[1], u[2], u[3]
+    out_P[0, 0], out_P[1, 1], out_P[2, 2], out_P[3, 3] = u[4], u[8], u[11], u[13]
+    out_P[0, 1] = out_P[1, 0] = u[5]
+    out_P[0, 2] = out_P[2, 0] = u[6]
+    out_P[0, 3] = out_P[3, 0] = u[7]
+    out_P[1, 2] = out_P[2, 1] = u[9]
+    out_P[1, 3] = out_P[3, 1] = u[10]
+    out_P[2, 3] = out_P[3, 2] = u[12]
+
+
 @njit(cache=True)
 def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
     """Kalman update of ``N`` filters with a position measurement (Joseph form).
@@ -131,57 +206,11 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
         r00, r01, r11 = R[q, 0, 0], 0.5 * (R[q, 0, 1] + R[q, 1, 0]), R[q, 1, 1]
         e0 = z[k, 0] - x[i, 0]  # innovation e = z - H x-
         e1 = z[k, 1] - x[i, 2]
-        s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
-        det = s00 * s11 - s01 * s01
-        i00, i01, i11 = s11 / det, -s01 / det, s00 / det  # E^-1, closed form for 2 x 2
-        # K = P- H' E^-1
-        k00 = p00 * i00 + p02 * i01
-        k01 = p00 * i01 + p02 * i11
-        k10 = p01 * i00 + p12 * i01
-        k11 = p01 * i01 + p12 * i11
-        k20 = p02 * i00 + p22 * i01
-        k21 = p02 * i01 + p22 * i11
-        k30 = p03 * i00 + p23 * i01
-        k31 = p03 * i01 + p23 * i11
-        # x+ = x- + K e
-        x_out[i, 0] = x[i, 0] + k00 * e0 + k01 * e1
-        x_out[i, 1] = x[i, 1] + k10 * e0 + k11 * e1
-        x_out[i, 2] = x[i, 2] + k20 * e0 + k21 * e1
-        x_out[i, 3] = x[i, 3] + k30 * e0 + k31 * e1
-        # G = (I - K H) P-; only the entries used below
-        g00 = p00 - k00 * p00 - k01 * p02
-        g01 = p01 - k00 * p01 - k01 * p12
-        g02 = p02 - k00 * p02 - k01 * p22
-        g03 = p03 - k00 * p03 - k01 * p23
-        g10 = p01 - k10 * p00 - k11 * p02
-        g11 = p11 - k10 * p01 - k11 * p12
-        g12 = p12 - k10 * p02 - k11 * p22
-        g13 = p13 - k10 * p03 - k11 * p23
-        g20 = p02 - k20 * p00 - k21 * p02
-        g22 = p22 - k20 * p02 - k21 * p22
-        g23 = p23 - k20 * p03 - k21 * p23
-        g30 = p03 - k30 * p00 - k31 * p02
-        g32 = p23 - k30 * p02 - k31 * p22
-        g33 = p33 - k30 * p03 - k31 * p23
-        # (K R)' rows: c_s = R k_s
-        c00, c01 = r00 * k00 + r01 * k01, r01 * k00 + r11 * k01
-        c10, c11 = r00 * k10 + r01 * k11, r01 * k10 + r11 * k11
-        c20, c21 = r00 * k20 + r01 * k21, r01 * k20 + r11 * k21
-        c30, c31 = r00 * k30 + r01 * k31, r01 * k30 + r11 * k31
-        # P+ = G (I - K H)' + K R K'  (Joseph form)
-        P_out[i, 0, 0] = g00 - g00 * k00 - g02 * k01 + k00 * c00 + k01 * c01
-        P_out[i, 0, 1] = P_out[i, 1, 0] = g01 - g00 * k10 - g02 * k11 + k00 * c10 + k01 * c11
-        P_out[i, 0, 2] = P_out[i, 2, 0] = g02 - g00 * k20 - g02 * k21 + k00 * c20 + k01 * c21
-        P_out[i, 0, 3] = P_out[i, 3, 0] = g03 - g00 * k30 - g02 * k31 + k00 * c30 + k01 * c31
-        P_out[i, 1, 1] = g11 - g10 * k10 - g12 * k11 + k10 * c10 + k11 * c11
-        P_out[i, 1, 2] = P_out[i, 2, 1] = g12 - g10 * k20 - g12 * k21 + k10 * c20 + k11 * c21
-        P_out[i, 1, 3] = P_out[i, 3, 1] = g13 - g10 * k30 - g12 * k31 + k10 * c30 + k11 * c31
-        P_out[i, 2, 2] = g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21
-        P_out[i, 2, 3] = P_out[i, 3, 2] = g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31
-        P_out[i, 3, 3] = g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31
-        m = e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)  # e' E^-1 e
-        nis[i] = m
-        log_lik[i] = -0.5 * (m + math.log(det) + 2.0 * LOG_2PI)  # log N(e; 0, E)
+        u = joseph_update(x[i, 0], x[i, 1], x[i, 2], x[i, 3], p00, p01, p02, p03, p11, p12,
+                          p13, p22, p23, p33, r00, r01, r11, e0, e1)
+        write_update(x_out[i], P_out[i], u)
+        nis[i] = u[14]
+        log_lik[i] = -0.5 * (u[14] + u[15] + 2.0 * LOG_2PI)  # log N(e; 0, E)
 
 
 @njit(cache=True)
