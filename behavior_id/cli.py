@@ -447,17 +447,21 @@ def _calibrate_arguments(cal: argparse.ArgumentParser) -> None:
 def _plan_arguments(plan: argparse.ArgumentParser) -> None:
     plan.add_argument("file", type=Path, help="a scenario file (scenarios/*.toml)")
     plan.add_argument("--episodes", type=_positive_int, default=PLAN_EPISODES,
-                      help="episodes per policy (seeds 0 .. N-1); each policy runs them all")
+                      help="episodes per policy (seeds S .. S+N-1, S the --first-seed); each "
+                           "policy runs them all")
+    plan.add_argument("--first-seed", type=_seed, default=0,
+                      help="seed of the first episode (default: 0; the planner was developed "
+                           "on seeds from 1000)")
     plan.add_argument("--workers", type=_positive_int, default=1, help="local processes")
     plan.add_argument("--policies", nargs="+",
-                      help="a subset of mmae, constant_velocity, idle, random (default: all "
-                           "four)")
+                      help="a subset of mmae, constant_velocity, constant_velocity_filter, "
+                           "idm_mobil, idle, random (default: all six)")
     plan.add_argument("--setting", help="lane-change setting (default: the scenario's first)")
     plan.add_argument("--noise", help="noise level (default: the scenario's first)")
     plan.add_argument("--out", help="output folder (default: results/<file stem>)")
     plan.add_argument("--force", action="store_true",
-                      help="let other --episodes, --policies, --setting or --noise overwrite "
-                           "the plan results in the default output folder")
+                      help="let other --episodes, --first-seed, --policies, --setting or --noise "
+                           "overwrite the plan results in the default output folder")
     plan.add_argument("--no-progress", action="store_true", help=NO_PROGRESS)
 
 
@@ -643,10 +647,12 @@ def _plan(args: argparse.Namespace, session: Session) -> None:
         changed = [f"--{name} {value}" for name, value in (
             ("episodes", f"{args.episodes} (the reference: {PLAN_EPISODES})"
              if args.episodes != PLAN_EPISODES else None),
+            ("first-seed", args.first_seed or None),
             ("policies", " ".join(args.policies or ())), ("setting", args.setting),
             ("noise", args.noise)) if value]
         keep_reference(out, changed, args.force, "plan_summary.csv")
-    summary = planning.run(scenario, out, args.episodes, workers=args.workers,
+    summary = planning.run(scenario, out, args.episodes, first_seed=args.first_seed,
+                           workers=args.workers,
                            policies=args.policies or planning.POLICIES,
                            setting=args.setting, noise=args.noise,
                            progress=not args.no_progress)

@@ -78,7 +78,8 @@ def test_far_vehicles_are_gated_out_and_the_map_covers_every_candidate():
     ({"p_min": 1.0}, "p_min must be in \\(0, 1\\); got 1.0"),
     ({"step": 6.0}, "step must not exceed the horizon"),
     ({"nis_window": 0}, "nis_window must be an integer >= 1; got 0"),
-    ({"prediction": "cv"}, "prediction must be one of \\('behaviors', 'constant_velocity'\\); "
+    ({"prediction": "cv"}, "prediction must be one of \\('behaviors', 'constant_velocity', "
+                           "'constant_velocity_filter'\\); "
                            "got 'cv'"),
 ])
 def test_settings_reject_bad_values(kwargs, message):

@@ -198,3 +198,40 @@ def test_rendering_prints_no_video_driver_noise():
                           text=True, check=False)
     assert done.returncode == 0, done.stderr
     assert "XDG_RUNTIME_DIR" not in done.stderr
+
+
+def test_the_idm_mobil_ego_drives_itself_whatever_the_meta_action():
+    from behavior_id.adapters.highway.traffic_recording import ego_drives_itself
+    from behavior_id.adapters.highway.vehicle_classes import IDMEgo
+
+    paths = []
+    for action in (3, 4):  # FASTER, SLOWER: ignored by the IDM/MOBIL driver
+        env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 10})
+        obs, _ = env.reset(seed=3)
+        ego_drives_itself(env.unwrapped.highway, 30.0)
+        ego = env.unwrapped.highway.vehicle
+        assert isinstance(ego, IDMEgo) and ego.target_speed == 30.0
+        path = []
+        for _ in range(20):
+            obs, *_ = env.step(action)
+            assert obs["action_mask"][1] == 1  # the mask still lists the meta-actions
+            path.append(ego.position.copy())
+        paths.append(np.array(path))
+        env.close()
+    np.testing.assert_array_equal(paths[0], paths[1])
+    assert paths[0][-1, 0] > paths[0][0, 0]
+
+
+def test_the_constant_velocity_filter_predicts_with_a_bank_of_its_own():
+    env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 10},
+                   risk={"prediction": "constant_velocity_filter"})
+    env.reset(seed=1)
+    for _ in range(10):
+        obs, *_ = env.step(1)
+    observer = env.unwrapped.observer
+    cv, main = observer.risk_tracks, observer.tracks
+    assert cv is not main and cv.bank.n_models == 1 and main.bank.n_models > 1
+    np.testing.assert_array_equal(cv.ids, main.ids)
+    assert np.all(cv.bank.maneuver_weights[:, 0] == 1.0)  # every track straight
+    assert obs["risk_map"]["p_collision"].shape == (5,)
+    env.close()

@@ -70,9 +70,13 @@ def test_summary_statistics_against_closed_forms():
     assert summary.loc["mmae", "crash_rate"] == pytest.approx(0.1)
     assert summary.loc["mmae", "crash_rate_low"] == pytest.approx((centre - half) / (n + z * z))
     assert summary.loc["mmae", "crash_rate_high"] == pytest.approx((centre + half) / (n + z * z))
-    # one-sided Fisher: P(X <= 2) for X ~ hypergeometric(40 episodes, 12 crashes, 20 drawn)
-    assert summary.loc["idle", "p_mmae_crashes_less"] == pytest.approx(
-        stats.hypergeom.cdf(2, 40, 12, 20))
+    # paired on the seeds: both crash on seeds 18-19, only idle on 10-17; McNemar's exact
+    # one-sided p-value is P(B <= 0) for B ~ Binomial(8, 1/2)
+    assert summary.loc["idle", ["only_mmae_crashed", "only_policy_crashed"]].tolist() == [0, 8]
+    assert summary.loc["idle", "p_mmae_crashes_less"] == pytest.approx(0.5 ** 8)
+    assert summary.loc["idle", "mmae_minus_policy"] == pytest.approx(0.1 - 0.5)
+    assert (summary.loc["idle", "mmae_minus_policy_low"] < -0.4
+            < summary.loc["idle", "mmae_minus_policy_high"] < 0)
     speeds = np.array([20.0 + i % 3 for i in range(20)])
     low = speeds.mean() - stats.t.ppf(0.975, 19) * speeds.std(ddof=1) / math.sqrt(20)
     assert summary.loc["mmae", "mean_speed_mps_low"] == pytest.approx(low)
@@ -102,3 +106,27 @@ def test_cli_render_and_plan_errors_are_one_line(tmp_path, capsys):
     assert "--out must name a .gif file" in capsys.readouterr().err
     assert main(["plan", str(ROOT / "experiments" / "paper_stage1.toml")]) == 2
     assert "plan takes a scenario file" in capsys.readouterr().err
+
+
+def test_a_planner_crash_is_traced_into_the_crash_table(tmp_path, monkeypatch):
+    from behavior_id.core.risk import risk_aware_planner
+    from behavior_id.studies.crash_trace import CAUSES
+
+    # a planner that keeps its lane whatever the risk map says meets the scripted cut-in
+    monkeypatch.setattr(risk_aware_planner, "choose_action", lambda *args, **kw: 1)
+    planning.run(short("cut_in_avoidable", 8.0), tmp_path, 1, policies=["mmae", "idle"],
+                 progress=False)
+    episodes = pd.read_csv(tmp_path / "plan_episodes.csv")
+    assert episodes["crashed"].tolist() == [True, True]
+    crashes = pd.read_csv(tmp_path / "plan_crashes.csv")
+    assert crashes["policy"].tolist() == ["mmae"]  # idle does not plan: not traced
+    crash = crashes.iloc[0]
+    assert crash["action_1s"] == crash["action_3s"] == "IDLE"
+    assert crash["other_id"] >= 0 and crash["cause"] in CAUSES
+    assert abs(crash["dx_m"]) < 10 and abs(crash["dy_m"]) < 4
+    # the cut-in came from the left lane, and the bank saw it coming
+    assert crash["other_changed_lane"] and crash["other_dy_m_3s"] > 2.0
+    assert crash["p_other_maneuver_1s"] > 0.5 and crash["cause"] == "cut_in_not_avoided"
+    assert crash["horizon_1s"] == "near_term"
+    assert f"| {crash['cause']} | 1 |" in (tmp_path / "plan_crashes.md").read_text()
+    assert (tmp_path / "plan_crashes.png").stat().st_size > 0

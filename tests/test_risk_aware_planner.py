@@ -33,6 +33,27 @@ def test_least_severe_class_first_then_probability_then_progress():
     assert choose_action(p, np.full(5, LONG), ALL, tie=0.001) == action("IDLE")
 
 
+def test_without_a_conflict_progress_alone_decides():
+    # IDLE's p below p_min is no conflict: it is not traded for a lane change's smaller p
+    p = np.array([0.0, 0.04, 0.0, 0.3, 0.0])
+    h = np.array([NONE, NONE, NONE, LONG, NONE])
+    assert choose_action(p, h, ALL) == action("IDLE")
+    assert choose_action(p, np.full(5, NONE), ALL) == action("FASTER")
+
+
+def test_a_lane_change_under_way_is_finished_unless_going_on_is_near_term():
+    p = np.array([0.2, 0.1, 0.0, 0.5, 0.3])
+    h = np.array([LONG, LONG, NONE, LONG, LONG])
+    assert choose_action(p, h, ALL) == action("LANE_RIGHT")  # no commitment: the safe side
+    # changing to the left: aborting (LANE_RIGHT) is not taken; the least p of the rest
+    assert choose_action(p, h, ALL, changing=1) == action("IDLE")
+    # ... unless going on has a near-term conflict
+    h[ACTIONS.index("IDLE")] = NEAR
+    assert choose_action(p, h, ALL, changing=1) == action("LANE_RIGHT")
+    with pytest.raises(ValueError, match="changing"):
+        choose_action(p, h, ALL, changing=2)
+
+
 def test_only_available_actions_are_chosen():
     mask = np.array([0, 1, 1, 0, 1])
     assert choose_action(np.zeros(5), np.full(5, NONE), mask) == action("IDLE")

@@ -93,3 +93,32 @@ def test_action_of_side():
 
     assert [ACTIONS[action_of_side(s)] for s in (1, 0, -1)] == ["LANE_LEFT", "IDLE",
                                                                  "LANE_RIGHT"]
+
+
+@pytest.mark.parametrize("action, target", [("FASTER", 30.0), ("SLOWER", 20.0), (None, 25.0)])
+def test_candidates_follow_highway_envs_speed_controller(action, target):
+    """The closed form of track_speed against highway-env's own MDPVehicle, stepped at 10 Hz."""
+    from highway_env.road.road import Road, RoadNetwork
+    from highway_env.vehicle.controller import MDPVehicle
+
+    from behavior_id.core.risk.risk_map import track_speed
+
+    network = RoadNetwork.straight_road_network(lanes=1, length=10_000)
+    road = Road(network, np_random=np.random.default_rng(0))
+    ego = MDPVehicle(road, network.get_lane(("0", "1", 0)).position(0, 0), speed=25.0)
+    road.vehicles = [ego]
+    ego.act(action)
+    xs, vs = [], []
+    for _ in range(50):
+        ego.act()
+        ego.step(0.1)
+        xs.append(ego.position[0])
+        vs.append(ego.speed)
+    assert ego.target_speed == target
+    times = 0.1 * np.arange(1, 51)
+    means = track_speed(np.zeros((1, 50, 4)), times, 0.0, 25.0, np.array([target]),
+                        EgoLimits().speed_time_constant)
+    # highway-env integrates with Euler steps of 0.1 s; the closed form is exact
+    np.testing.assert_allclose(means[0, :, 0], xs, atol=0.15)
+    np.testing.assert_allclose(means[0, :, 1], vs, atol=0.2)
+    assert np.all(means[0, :, [2, 3]] == 0.0)  # lateral columns kept

@@ -36,13 +36,13 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # offscreen: no window needed
     from behavior_id.adapters.highway.planner_env import BehaviorEnv
     from behavior_id.adapters.highway.traffic_recording import env_settings
-    from behavior_id.core.risk.risk_aware_planner import choose_action
+    from behavior_id.studies import planning
 
     setting = scenario.lane_change[0]
     # the lane-change shape of `behavior-id run`'s calibration cache (results/<scenario>/,
     # as run's default output); a missing or outdated one is calibrated first, with its bar
     shape = shapes(scenario, Path("results") / scenario.scenario, progress)[setting.name]
-    env = BehaviorEnv(scenario.env, scenario.env_config, render_mode="rgb_array",
+    env = BehaviorEnv(scenario.env, planning.planner_config(scenario), render_mode="rgb_array",
                       noise=scenario.noise[0].model(),
                       settings={**env_settings(scenario, setting), **FRAME},
                       sensor_range=scenario.sensor_range, risk=scenario.risk, shape=shape,
@@ -52,9 +52,7 @@ def frames(scenario: Scenario, seed: int, seconds: float | None = None,
     steps = scenario.steps if seconds is None else round(seconds * scenario.frequency)
     for _ in tqdm(range(steps), desc=f"{scenario.scenario} render", unit="step",
                   disable=not progress):
-        risk_map = obs["risk_map"]
-        action = choose_action(risk_map["p_collision"], risk_map["horizon"],
-                               obs["action_mask"])
+        action = planning.planner_action(obs, env.highway)
         obs, _, terminated, truncated, _ = env.step(action)
         out.append(env.render())
         if terminated or truncated:

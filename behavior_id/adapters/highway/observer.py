@@ -32,6 +32,7 @@ from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.risk.pair_risk import PairRisk, RiskAssessor, RiskSettings
 from behavior_id.core.risk.risk_map import ACTIONS, action_of_side
 from behavior_id.core.roads.lane_map import LaneMap
+from behavior_id.core.tracking.bank_recipes import constant_velocity_filter
 from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
 from behavior_id.core.tracking.measurement_noise import MeasurementNoise, NoiseModel
 from behavior_id.core.tracking.tracked_bank import TrackedBank
@@ -46,6 +47,25 @@ RISK_COLUMNS = ["p_collision", "time_to_conflict_s", "ttc_s", "time_to_react_s",
 #: Steps between two clean-ups of the state kept for vehicles that left the road.
 FORGET_EVERY = 100
 MAP_COLUMNS = ["action", "p_collision", "time_to_conflict_s", "horizon", "expectation"]
+
+
+def candidate_target_speeds(vehicle: Any) -> np.ndarray | None:
+    """Target speed [m/s] of each meta-action in :data:`ACTIONS` order for a meta-action ego.
+
+    As highway-env's ``MDPVehicle.act`` sets them: ``FASTER`` and ``SLOWER`` the discrete target
+    speed one up and one down from the index of the current speed (clipped to the list), the
+    others the current target speed. ``None`` for an ego without discrete target speeds (an
+    IDM/MOBIL ego), whose candidates then brake and accelerate at constant rates.
+    """
+    speeds = getattr(vehicle, "target_speeds", None)
+    if speeds is None or not hasattr(vehicle, "speed_to_index"):
+        return None
+    index = int(vehicle.speed_to_index(vehicle.speed))
+    top = len(speeds) - 1
+    out = np.full(len(ACTIONS), float(vehicle.target_speed))
+    out[ACTIONS.index("FASTER")] = speeds[min(index + 1, top)]
+    out[ACTIONS.index("SLOWER")] = speeds[max(index - 1, 0)]
+    return out
 
 
 class ManeuverObserver(gym.Wrapper):
@@ -142,6 +162,14 @@ class ManeuverObserver(gym.Wrapper):
                                              self.shape, self._noise,
                                              [self.bank_config.main_variant])
         self.tracks = self._identifier.main
+        #: The tracks the risk assessment predicts: the main bank's, or a stand-alone
+        #: constant-velocity filter's on the same measurements.
+        self.risk_tracks = self.tracks
+        if self.risk_settings is not None and (
+                self.risk_settings.prediction == "constant_velocity_filter"):
+            self.risk_tracks = constant_velocity_filter(self.bank_config, self.dt,
+                                                        self.noise_model.white_std)
+            self._identifier.banks["constant_velocity_filter"] = self.risk_tracks
         if self.risk_settings is not None:
             shape = self.bank_config.shape(self.shape)
             self.assessor = RiskAssessor(self.risk_settings, self.lane_map.typical_width,
@@ -179,9 +207,18 @@ class ManeuverObserver(gym.Wrapper):
         vx, vy = ego_velocity(self.lane_map, ego)
         self.ego_state = np.array([x, vx, y, vy])
         if self.assessor is not None:
-            action = action_of_side(lane_truth(env.road.network, ego)[2])
+            _, _, side, offset = lane_truth(env.road.network, ego)
+            targets = candidate_target_speeds(ego)
+            if targets is None:  # an IDM/MOBIL ego: its maneuver, from its nearest lane
+                action, steer_to = action_of_side(side), None
+            else:  # a meta-action ego: IDLE keeps steering to its target lane
+                action, steer_to = ACTIONS.index("IDLE"), float(y - offset)
             self.assessor.lane_centres = self.lane_map.travel_centres(x)
-            risk = self.risk = self.assessor.step(ids, bank, self.ego_state, action)
+            predicted = self.risk_tracks
+            if not np.array_equal(predicted.ids, ids):  # both banks see the same vehicles
+                raise RuntimeError("the constant-velocity filter's tracks left the bank's")
+            risk = self.risk = self.assessor.step(ids, predicted.bank, self.ego_state, action,
+                                                  targets, steer_to)
             table.update(zip(RISK_COLUMNS, (
                 risk.p_collision, risk.time_to_conflict, risk.ttc, risk.time_to_react,
                 *(labels.astype(object) for labels in (risk.horizon, risk.expectation,

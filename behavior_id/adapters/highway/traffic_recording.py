@@ -20,7 +20,6 @@ from typing import Any
 import gymnasium as gym
 import highway_env  # noqa: F401 - registers the highway-env environments
 import numpy as np
-from highway_env.vehicle.behavior import IDMVehicle
 
 from behavior_id.adapters.highway.lanes import (
     direction,
@@ -30,7 +29,7 @@ from behavior_id.adapters.highway.lanes import (
     world_iso,
 )
 from behavior_id.adapters.highway.scripted_actors import place_actors, trigger_actors
-from behavior_id.adapters.highway.vehicle_classes import lane_change_vehicle
+from behavior_id.adapters.highway.vehicle_classes import IDMEgo, lane_change_vehicle
 from behavior_id.config.scenario import LaneChangeSetting, Scenario
 from behavior_id.core.roads.lane_map import LaneMap
 
@@ -185,11 +184,20 @@ def make_env(env_id: str, config: dict[str, Any], settings: dict[str, Any] | Non
     return env
 
 
-def ego_drives_itself(env: Any) -> None:
-    """Replace the ego by an IDM/MOBIL copy of itself, so the sensor car drives like traffic."""
+def ego_drives_itself(env: Any, target_speed: float | None = None) -> None:
+    """Replace the ego by an IDM/MOBIL copy of itself, so the sensor car drives like traffic.
+
+    Args:
+        env: The unwrapped highway-env environment, after its reset.
+        target_speed: The copy's desired speed [m/s]; default the ego's target speed.
+    """
     ego = env.vehicle
-    driver = IDMVehicle.create_from(ego)
+    driver = IDMEgo.create_from(ego)
     driver.route = getattr(ego, "route", None) or driver.route
+    if getattr(ego, "target_speeds", None) is not None:
+        driver.target_speeds = ego.target_speeds
+    if target_speed is not None:
+        driver.target_speed = float(target_speed)
     env.road.vehicles[env.road.vehicles.index(ego)] = driver
     env.controlled_vehicles = [driver]
 

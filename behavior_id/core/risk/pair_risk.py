@@ -36,6 +36,7 @@ from behavior_id.core.risk.risk_map import (
     collision_probability,
     predict_candidates,
     time_to_conflict,
+    track_speed,
 )
 from behavior_id.core.risk.risk_metrics import time_to_collision, time_to_react, time_to_react_at
 from behavior_id.core.risk.risk_taxonomy import (
@@ -50,7 +51,7 @@ from behavior_id.core.risk.risk_taxonomy import (
 )
 
 #: Predictors of the other vehicles (:attr:`RiskSettings.prediction`).
-PREDICTIONS = ("behaviors", "constant_velocity")
+PREDICTIONS = ("behaviors", "constant_velocity", "constant_velocity_filter")
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,11 @@ class RiskSettings:
             ``None`` for a one-way road.
         prediction: ``behaviors`` (every model of the bank, weighted by its weights) or
             ``constant_velocity`` (behavior identification switched off: each track's combined
-            estimate at constant velocity, and no lane-change target for the rules).
+            estimate at constant velocity, and no lane-change target for the rules) or
+            ``constant_velocity_filter`` (no maneuver models at all: the caller passes a
+            stand-alone constant-velocity filter's bank,
+            :func:`~behavior_id.core.tracking.bank_recipes.constant_velocity_filter`, whose one
+            model predicts, every track straight).
         limits: The ego's candidate maneuvers and limits.
     """
 
@@ -301,9 +306,10 @@ class RiskAssessor:
         """Forget every track's history."""
         self._history_ids = np.empty(0, dtype=np.int64)
         self._history = np.empty((0, self.settings.nis_window, 0))
-        self._candidates: dict[float, list] = {}
+        self._candidates: dict[tuple[float, bool, bool], list] = {}
 
-    def step(self, ids: np.ndarray, bank: MMAEBank, ego: np.ndarray, ego_action: int
+    def step(self, ids: np.ndarray, bank: MMAEBank, ego: np.ndarray, ego_action: int,
+             ego_targets: np.ndarray | None = None, ego_lane: float | None = None
              ) -> PairRisk:
         """Assess after the bank's latest step.
 
@@ -312,6 +318,12 @@ class RiskAssessor:
             bank: The bank.
             ego: The ego's state ``(4,)``.
             ego_action: Index in :data:`~behavior_id.core.risk.risk_map.ACTIONS` of its maneuver.
+            ego_targets: Target speed of each candidate ``(C,)`` [m/s] when the ego's speed
+                controller is known (:func:`~behavior_id.core.risk.risk_map.track_speed`);
+                ``None`` predicts ``FASTER`` and ``SLOWER`` at constant rates.
+            ego_lane: Centre [m] of the lane the ego's controller steers to (its target lane,
+                mid-way through a lane change), from which its candidates keep or change lanes
+                as a meta-action ego's do; ``None`` takes the lane centre nearest the ego.
 
         Returns:
             The pair risks and the risk map.
@@ -329,12 +341,19 @@ class RiskAssessor:
         nis[:, -1] = bank.nis
         self._history_ids, self._history = ids.copy(), nis
         ego = np.asarray(ego, dtype=np.float64)
-        centre = self.lane_width * np.round(ego[2] / self.lane_width)
-        models = self._candidates.get(float(centre))
+        centre = (self.lane_width * np.round(ego[2] / self.lane_width) if ego_lane is None
+                  else round(float(ego_lane), 6))
+        # a meta-action ego's lane change towards no lane keeps its lane (highway-env clips
+        # the target); without its controller, both candidates change lanes as before
+        sides = (True, True) if ego_lane is None else tuple(
+            bool(np.any(np.abs(self.lane_centres - (centre + side)) < 0.5 * self.lane_width))
+            for side in (self.lane_width, -self.lane_width))
+        key = (float(centre), *sides)
+        models = self._candidates.get(key)
         if models is None:  # one set per lane
             models = candidate_models(s.limits, self.lane_width, centre, self.stiffness,
-                                      self.damping)
-            self._candidates[float(centre)] = models
+                                      self.damping, sides)
+            self._candidates[key] = models
         near = gated(bank.x, ego, s.gate, s.horizon)
         if s.prediction == "behaviors":
             prediction = predict_bank(bank, s.horizon, s.step, near)
@@ -347,5 +366,9 @@ class RiskAssessor:
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
                                         bank.Q[0] * (s.step / bank.dt), s.step,
                                         len(prediction.times))
+        if ego_targets is not None:
+            candidates = (track_speed(candidates[0], prediction.times, ego[0], ego[1],
+                                      ego_targets, s.limits.speed_time_constant),
+                          candidates[1])
         return assess(prediction, bank.x, nis, ego, ego_action, candidates, self.lane_width,
                       self.lane_centres, s, weights=weights)

@@ -3,8 +3,20 @@
 For each candidate action ``a`` the risk map gives its horizon class (``near_term``,
 ``long_horizon`` or ``none``) and its worst probability of collision ``p_a`` over the horizon.
 The planner keeps the available actions of the least severe class (none < long_horizon <
-near_term), then those within ``tie`` of the smallest ``p_a`` among them, and of those takes the
-first in :data:`PROGRESS` order: accelerating, keeping the lane, changing lanes, braking.
+near_term), then, when that class has a conflict (is not ``none``), those within ``tie`` of the
+smallest ``p_a`` among them, and of those takes the first in :data:`PROGRESS` order:
+accelerating, keeping the lane, changing lanes, braking.
+
+Actions without a conflict are equally safe (every ``p_a`` below the risk map's ``p_min``), so
+progress alone ranks them: ranking them by ``p_a`` too made the ego leave a conflict-free lane
+for one whose ``p_a`` was a few hundredths lower, and swing back a step later (a crash trace
+on development seeds showed the ego straddling two lanes for seconds, 40-150 lane-index
+changes an episode).
+
+A lane change under way (``changing``: +1 to the left, -1 to the right) is finished: the
+action that reverses it is not a candidate unless going on (``IDLE``) has a near-term
+conflict. Without this commitment the ego aborted a lane change as soon as going on showed a
+long-horizon conflict that the abort did not, and started it again a step later.
 """
 
 from __future__ import annotations
@@ -22,7 +34,7 @@ _RANK = np.array([PROGRESS.index(a) for a in ACTIONS])
 
 
 def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.ndarray,
-                  tie: float = 0.01) -> int:
+                  tie: float = 0.01, changing: int = 0) -> int:
     """The planner's action, an index into :data:`ACTIONS`.
 
     Args:
@@ -30,6 +42,7 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
         horizon: Horizon class per action ``(5,)``, indices into :data:`HORIZONS`.
         available: 1 where the action is available ``(5,)``; at least one.
         tie: Probabilities within ``tie`` of the least count as equal.
+        changing: The ego's lane change under way: +1 to the left, -1 to the right, 0 none.
 
     Raises:
         ValueError: On a wrong shape, a probability outside [0, 1], or no available action.
@@ -46,8 +59,18 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
     if not np.all((h >= 0) & (h < len(HORIZONS))) or not ok.any():
         raise ValueError(f"horizon must index {HORIZONS} and some action be available; got "
                          f"{h.tolist()}, {ok.astype(int).tolist()}")
+    if changing not in (-1, 0, 1):
+        raise ValueError(f"changing must be -1, 0 or +1; got {changing!r}")
     severity = SEVERITY[h]
-    keep = ok & (severity == severity[ok].min())
-    keep &= p <= p[keep].min() + tie
+    idle = ACTIONS.index("IDLE")
+    if changing and severity[idle] < SEVERITY[HORIZONS.index("near_term")]:
+        ok = ok.copy()
+        ok[ACTIONS.index("LANE_RIGHT" if changing > 0 else "LANE_LEFT")] = False
+        if not ok.any():  # reversing was all there was
+            ok = np.asarray(available).astype(bool)
+    least = severity[ok].min()
+    keep = ok & (severity == least)
+    if least > 0:  # a conflict in every available action: the least probable ones
+        keep &= p <= p[keep].min() + tie
     candidates = np.flatnonzero(keep)
     return int(candidates[np.argmin(_RANK[candidates])])

@@ -52,6 +52,8 @@ class EgoLimits:
         max_lateral_accel: Lateral acceleration limit for the time to react [m/s^2].
         length: Vehicle length [m] (highway-env's 5 m).
         width: Vehicle width [m] (highway-env's 2 m).
+        speed_time_constant: Time constant ``tau`` of the ego's speed controller [s]
+            (highway-env's ``TAU_ACC``), when the candidates follow target speeds.
     """
 
     acceleration: float = 2.0
@@ -60,20 +62,29 @@ class EgoLimits:
     max_lateral_accel: float = 4.0
     length: float = 5.0
     width: float = 2.0
+    speed_time_constant: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("acceleration", "braking", "max_braking", "max_lateral_accel", "length",
-                     "width"):
+                     "width", "speed_time_constant"):
             positive_scalar(name, getattr(self, name))
 
 
 def candidate_models(limits: EgoLimits, lane_width: float, centre: float, stiffness: float,
-                     damping: float) -> list[LaneTarget]:
-    """The ego's candidate maneuvers in :data:`ACTIONS` order, from its lane's centre [m]."""
+                     damping: float, sides: tuple[bool, bool] = (True, True)
+                     ) -> list[LaneTarget]:
+    """The ego's candidate maneuvers in :data:`ACTIONS` order, from its lane's centre [m].
+
+    ``sides`` says whether a lane exists to the left and to the right of that lane; a lane
+    change towards none keeps the lane, as highway-env's controller does (it clips the target
+    lane to the road).
+    """
     def model(target: str, acceleration: float = 0.0) -> LaneTarget:
         return LaneTarget(target, lane_width, stiffness, damping, centre, acceleration)
 
-    return [model("left"), model("straight"), model("right"),
+    left, right = sides
+    return [model("left" if left else "straight"), model("straight"),
+            model("right" if right else "straight"),
             model("straight", limits.acceleration), model("straight", -limits.braking)]
 
 
@@ -85,6 +96,38 @@ def predict_candidates(ego: np.ndarray, ego_cov: np.ndarray, models: list[LaneTa
     x = np.broadcast_to(np.asarray(ego, np.float64), (len(models), 4))
     P = np.broadcast_to(np.asarray(ego_cov, np.float64), (len(models), 4, 4))
     return propagate(x, P, params, Q, step, steps)
+
+
+def track_speed(means: np.ndarray, times: np.ndarray, x0: float, v0: float,
+                targets: np.ndarray, tau: float) -> np.ndarray:
+    """Candidates' means ``(C, H, 4)`` with ``x`` and ``vx`` following their target speeds.
+
+    The first-order speed controller of the module doc, from ``x_0`` and ``v_0`` at time 0:
+
+        v(t) = v_T + (v_0 - v_T) e^{-t / tau},
+        x(t) = x_0 + v_T t + (v_0 - v_T) tau (1 - e^{-t / tau}).
+
+    The lateral columns are kept.
+
+    Args:
+        means: Candidates' means ``(C, H, 4)`` at ``times``.
+        times: Horizon times ``(H,)`` [s].
+        x0: The ego's position along the road now [m].
+        v0: Its speed along the road now [m/s].
+        targets: Target speed of each candidate ``(C,)`` [m/s].
+        tau: Time constant [s] > 0.
+    """
+    tau = positive_scalar("tau", tau)
+    means = np.array(means, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64).reshape(-1, 1)
+    if targets.shape[0] != means.shape[0] or not np.all(np.isfinite(targets)):
+        raise ValueError(f"targets must be {means.shape[0]} finite speeds; got "
+                         f"{targets.ravel().tolist()}")
+    decay = np.exp(-times / tau)[None]
+    means[..., 1] = targets + (v0 - targets) * decay                     # v(t)
+    means[..., 0] = x0 + targets * times + (v0 - targets) * tau * (1.0 - decay)  # x(t)
+    return means
 
 
 def collision_probability(ego_means: np.ndarray, ego_covs: np.ndarray, others: Prediction,

@@ -164,3 +164,19 @@ def build(name: str, config: ManeuverBankConfig, dt: float, lane_map: LaneMap,
     return TrackedBank(maneuver_models(width, shape.length), dt, Q, r * np.eye(2), P0,
                        config.initial_speed, weight_floor=floor, anchoring=anchoring,
                        transition=transition)
+
+
+def constant_velocity_filter(config: ManeuverBankConfig, dt: float, white_std: float
+                             ) -> TrackedBank:
+    """A stand-alone constant-velocity Kalman filter per track: no maneuver models at all.
+
+    The planner's stricter no-behavior baseline (``RiskSettings.prediction =
+    "constant_velocity_filter"``). One :class:`~behavior_id.core.models.constant_velocity.
+    ConstantVelocity` model, ``x_{k+1} = F x_k + w``, with the sinusoid lane changes' process
+    noise ``Q_lane_change_per_s`` (both velocities free to follow a maneuver), the bank's R, P0
+    and initial speed; its one weight is 1, every track straight.
+    """
+    r = config.R if config.R is not None else max(white_std ** 2, 1e-4)
+    _, free = config.process_noise(dt, "sinusoid")
+    return TrackedBank([ConstantVelocity()], dt, free[None], r * np.eye(2),
+                       config.initial_covariance(), config.initial_speed)
