@@ -15,7 +15,8 @@ marked as crashed) and reads back, at 1 s and 3 s before the crash (:data:`LEADS
 
 :func:`cause` sorts each crash into one of :data:`CAUSES` by the first rule that holds:
 
-1. ``ego_lane_change``: the ego changed lanes in the last 3 s and hit a vehicle of its new lane;
+1. ``ego_lane_change``: the ego changed lanes in the last 3 s, or moved more than
+   :data:`EGO_SIDEWAYS` sideways on the way to another lane;
 2. ``rear_ended_while_braking``: hit from behind while braking (``SLOWER`` chosen, or the speed
    fell by more than 1 m/s, in the last second);
 3. ``rear_ended``: hit from behind otherwise;
@@ -47,6 +48,9 @@ LEADS = (1.0, 3.0)
 CAUSES = ("ego_lane_change", "rear_ended_while_braking", "rear_ended", "cut_in_not_predicted",
           "cut_in_not_avoided", "faster_into_closing_gap", "speed_floor", "horizon_too_short",
           "other")
+#: Sideways move [m] of the ego over the last 3 s that counts as its lane change, finished
+#: or not.
+EGO_SIDEWAYS = 1.0
 #: Columns of ``plan_crashes.csv``.
 TRACE_COLUMNS = ["policy", "seed", "time_s", "other_id", "other_kind", "dx_m", "dy_m",
                  "ego_speed_mps", "other_speed_mps", "lowest_target_speed_mps",
@@ -127,8 +131,9 @@ class CrashRecorder:
         if self._steps:
             row["lowest_target_speed_mps"] = self._steps[-1]["lowest"]
         first = self._at(max(LEADS))
-        row["ego_changed_lane"] = bool(first is not None and self._lane(
-            first["ego"][2]) != self._lane(ego_state[2]))
+        row["ego_changed_lane"] = bool(first is not None and (
+            self._lane(first["ego"][2]) != self._lane(ego_state[2])
+            or abs(first["ego"][2] - ego_state[2]) > EGO_SIDEWAYS))
         dy_before = np.nan
         for lead in LEADS:
             step = self._at(lead)

@@ -63,6 +63,8 @@ EPISODE_COLUMNS = ["policy", "seed", "crashed", "mean_speed_mps", "lane_changes"
 #: (20, 25, 30) cannot slow the ego below 20 m/s, behind traffic that does; a scenario's
 #: ``env_config.action`` replaces them.
 TARGET_SPEEDS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
+#: Distance [m] from its target lane's centre beyond which the ego's lane change is under way.
+UNDER_WAY = 0.5
 #: The summary's columns of the paired comparison with ``mmae``.
 PAIRED_COLUMNS = ["paired_seeds", "only_mmae_crashed", "only_policy_crashed",
                   "mmae_minus_policy", "mmae_minus_policy_low", "mmae_minus_policy_high",
@@ -97,15 +99,18 @@ def planner_action(obs: dict[str, object], highway: object) -> int:
     """The risk-aware planner's action on a :class:`BehaviorEnv` observation.
 
     The ego's lane change under way, for the planner's commitment, is read from highway-env:
-    the side of its target lane (:func:`~behavior_id.adapters.highway.lanes.lane_truth`).
+    towards its target lane's centre while more than :data:`UNDER_WAY` [m] from it
+    (:func:`~behavior_id.adapters.highway.lanes.lane_truth`'s offset), also after highway-env
+    has moved its lane index to the target.
     """
     from behavior_id.adapters.highway.lanes import lane_truth
     from behavior_id.core.risk.risk_aware_planner import choose_action
 
     risk_map = obs["risk_map"]
-    side = lane_truth(highway.road.network, highway.vehicle)[2]
+    offset = lane_truth(highway.road.network, highway.vehicle)[3]  # from the target, left +
+    changing = 1 if offset < -UNDER_WAY else (-1 if offset > UNDER_WAY else 0)
     return choose_action(risk_map["p_collision"], risk_map["horizon"], obs["action_mask"],
-                         changing=side)
+                         changing=changing)
 
 
 def run_episode(cell: PlanCell) -> dict[str, object]:
