@@ -454,8 +454,9 @@ def _plan_arguments(plan: argparse.ArgumentParser) -> None:
                            "on seeds from 1000)")
     plan.add_argument("--workers", type=_positive_int, default=1, help="local processes")
     plan.add_argument("--policies", nargs="+",
-                      help="a subset of mmae, constant_velocity, constant_velocity_filter, "
-                           "idm_mobil, idle, random (default: all six)")
+                      help="a subset of mmae, mmae_before_fixes, constant_velocity, "
+                           "constant_velocity_filter, idm_mobil, idle, random (default: all "
+                           "seven)")
     plan.add_argument("--setting", help="lane-change setting (default: the scenario's first)")
     plan.add_argument("--noise", help="noise level (default: the scenario's first)")
     plan.add_argument("--out", help="output folder (default: results/<file stem>)")

@@ -235,3 +235,18 @@ def test_the_constant_velocity_filter_predicts_with_a_bank_of_its_own():
     assert np.all(cv.bank.maneuver_weights[:, 0] == 1.0)  # every track straight
     assert obs["risk_map"]["p_collision"].shape == (5,)
     env.close()
+
+
+def test_without_the_ego_controller_the_candidates_are_the_constant_rate_ones():
+    """``ego_controller=False`` is the risk map before the planner's crash traces."""
+    for controller in (True, False):
+        env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 10},
+                       risk={"ego_controller": controller})
+        env.reset(seed=2)
+        for _ in range(5):
+            obs, *_ = env.step(1)
+        assert obs["risk_map"]["p_collision"].shape == (5,)
+        assert env.unwrapped.observer.risk_settings.ego_controller is controller
+        env.close()
+    with pytest.raises(ValueError, match="ego_controller"):
+        gym.make("behavior_id/highway-v0", risk={"ego_controller": "yes"})

@@ -39,6 +39,8 @@ def test_without_a_conflict_progress_alone_decides():
     h = np.array([NONE, NONE, NONE, LONG, NONE])
     assert choose_action(p, h, ALL) == action("IDLE")
     assert choose_action(p, np.full(5, NONE), ALL) == action("FASTER")
+    # the planner before its crash traces took the least probable of them
+    assert choose_action(p, h, ALL, free_by_progress=False) == action("LANE_LEFT")
 
 
 def test_a_lane_change_under_way_is_finished_unless_going_on_is_near_term():

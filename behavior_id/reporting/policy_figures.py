@@ -11,11 +11,12 @@ import pandas as pd
 from behavior_id.runtime.atomic_io import write_with
 
 #: How the figures name the planner's policies (others by their own names).
-POLICY_LABELS = {"mmae": "MMAE", "constant_velocity": "const. vel.",
-                 "constant_velocity_filter": "CV filter", "idm_mobil": "IDM/MOBIL",
-                 "idle": "IDLE"}
+POLICY_LABELS = {"mmae": "MMAE", "mmae_before_fixes": "MMAE before",
+                 "constant_velocity": "const. vel.", "constant_velocity_filter": "CV filter",
+                 "idm_mobil": "IDM/MOBIL", "idle": "IDLE"}
 #: Bar colours of the policies, in ``behavior-id plan``'s order.
-POLICY_COLORS = {"mmae": "tab:blue", "constant_velocity": "tab:orange",
+POLICY_COLORS = {"mmae": "tab:blue", "mmae_before_fixes": "tab:cyan",
+                 "constant_velocity": "tab:orange",
                  "constant_velocity_filter": "tab:brown", "idm_mobil": "tab:green",
                  "idle": "tab:gray", "random": "tab:red"}
 
@@ -38,7 +39,8 @@ def plot_plan(summary: pd.DataFrame, path: Path, title: str) -> Path:
         ax.bar(x, value, color=[POLICY_COLORS.get(p, "tab:purple") for p in summary["policy"]])
         ax.errorbar(x, value, yerr=[value - low, high - value], fmt="none", ecolor="black",
                     capsize=4)
-        ax.set_xticks(x, [POLICY_LABELS.get(p, p) for p in summary["policy"]])
+        ax.set_xticks(x, [POLICY_LABELS.get(p, p) for p in summary["policy"]], rotation=30,
+                      ha="right")
         ax.set_ylabel(label)
     fig.suptitle(f"{title} (95 % intervals)")
     fig.tight_layout()

@@ -10,6 +10,10 @@ Six policies drive the ego of a scenario's traffic, on the same seeds:
 * ``constant_velocity_filter``: the same planner on a stand-alone constant-velocity Kalman
   filter per track (:func:`~behavior_id.core.tracking.bank_recipes.constant_velocity_filter`):
   no maneuver model anywhere, the stricter baseline;
+* ``mmae_before_fixes``: the MMAE planner as it was before its crash traces
+  (:data:`BEFORE_FIXES`): highway-env's target speeds 20, 25, 30 m/s, the ego's candidates at
+  constant rates from its nearest lane, no commitment to a lane change, conflict-free actions
+  ranked by probability;
 * ``idm_mobil``: highway-env's own IDM/MOBIL driver in the ego's place
   (:class:`~behavior_id.adapters.highway.vehicle_classes.IDMEgo`), desiring the planner's top
   target speed;
@@ -53,11 +57,14 @@ from behavior_id.runtime.cell_pool import cell_key, run_cells
 from behavior_id.studies.crash_trace import CAUSES, TRACE_COLUMNS
 from behavior_id.studies.traffic import Scenario, shapes
 
-POLICIES = ("mmae", "constant_velocity", "constant_velocity_filter", "idm_mobil", "idle",
-            "random")
+POLICIES = ("mmae", "mmae_before_fixes", "constant_velocity", "constant_velocity_filter",
+            "idm_mobil", "idle", "random")
 #: The policies that plan on the risk map, and the predictions they take.
-PLANNERS = {"mmae": "behaviors", "constant_velocity": "constant_velocity",
+PLANNERS = {"mmae": "behaviors", "mmae_before_fixes": "behaviors",
+            "constant_velocity": "constant_velocity",
             "constant_velocity_filter": "constant_velocity_filter"}
+#: The planner before the fixes its crash traces led to: a policy of its own, to measure them.
+BEFORE_FIXES = "mmae_before_fixes"
 EPISODE_COLUMNS = ["policy", "seed", "crashed", "mean_speed_mps", "lane_changes", "duration_s"]
 #: Target speeds [m/s] of the planner's FASTER and SLOWER meta-actions. highway-env's own
 #: (20, 25, 30) cannot slow the ego below 20 m/s, behind traffic that does; a scenario's
@@ -95,13 +102,14 @@ def planner_config(scenario: Scenario) -> dict[str, object]:
     return config
 
 
-def planner_action(obs: dict[str, object], highway: object) -> int:
+def planner_action(obs: dict[str, object], highway: object, fixed: bool = True) -> int:
     """The risk-aware planner's action on a :class:`BehaviorEnv` observation.
 
     The ego's lane change under way, for the planner's commitment, is read from highway-env:
     towards its target lane's centre while more than :data:`UNDER_WAY` [m] from it
     (:func:`~behavior_id.adapters.highway.lanes.lane_truth`'s offset), also after highway-env
-    has moved its lane index to the target.
+    has moved its lane index to the target. ``fixed=False`` is the planner before its crash
+    traces: no commitment, conflict-free actions ranked by probability.
     """
     from behavior_id.adapters.highway.lanes import lane_truth
     from behavior_id.core.risk.risk_aware_planner import choose_action
@@ -110,7 +118,7 @@ def planner_action(obs: dict[str, object], highway: object) -> int:
     offset = lane_truth(highway.road.network, highway.vehicle)[3]  # from the target, left +
     changing = 1 if offset < -UNDER_WAY else (-1 if offset > UNDER_WAY else 0)
     return choose_action(risk_map["p_collision"], risk_map["horizon"], obs["action_mask"],
-                         changing=changing)
+                         changing=changing if fixed else 0, free_by_progress=fixed)
 
 
 def run_episode(cell: PlanCell) -> dict[str, object]:
@@ -126,11 +134,14 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
     scenario = cell.scenario
     setting = scenario.lane_change[cell.setting]
     prediction = PLANNERS.get(cell.policy, "behaviors")
-    env = BehaviorEnv(scenario.env, planner_config(scenario),
+    fixed = cell.policy != BEFORE_FIXES
+    env = BehaviorEnv(scenario.env,
+                      planner_config(scenario) if fixed else dict(scenario.env_config),
                       noise=scenario.noise[cell.noise].model(),
                       settings=env_settings(scenario, setting),
                       sensor_range=scenario.sensor_range,
-                      risk=dataclasses.replace(scenario.risk, prediction=prediction),
+                      risk=dataclasses.replace(scenario.risk, prediction=prediction,
+                                               ego_controller=fixed),
                       shape=cell.shape, bank=scenario.bank, actors=scenario.actors,
                       duration=scenario.duration)
     obs, info = env.reset(seed=cell.seed)
@@ -144,7 +155,7 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
     speeds, lane_changes, lane = [], 0, ego.lane_index
     for _ in range(scenario.steps):
         if cell.policy in PLANNERS:
-            action = planner_action(obs, highway)
+            action = planner_action(obs, highway, fixed)
             recorder.record(highway.time, action, ego, observer.ego_state, obs["risk_map"],
                             info["tracks"])
         elif cell.policy == "idle":

@@ -208,7 +208,8 @@ class ManeuverObserver(gym.Wrapper):
         self.ego_state = np.array([x, vx, y, vy])
         if self.assessor is not None:
             _, _, side, offset = lane_truth(env.road.network, ego)
-            targets = candidate_target_speeds(ego)
+            targets = (candidate_target_speeds(ego) if self.risk_settings.ego_controller
+                       else None)
             if targets is None:  # an IDM/MOBIL ego: its maneuver, from its nearest lane
                 action, steer_to = action_of_side(side), None
             else:  # a meta-action ego: IDLE keeps steering to its target lane

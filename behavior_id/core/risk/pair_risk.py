@@ -77,6 +77,11 @@ class RiskSettings:
             :func:`~behavior_id.core.tracking.bank_recipes.constant_velocity_filter`, whose one
             model predicts, every track straight).
         limits: The ego's candidate maneuvers and limits.
+        ego_controller: Whether a meta-action ego's candidates follow its own controller
+            (its target speeds and target lane, :func:`~.risk_map.track_speed`; a lane change
+            towards no lane keeps the lane) where the caller knows it, or brake and accelerate
+            at ``limits``' constant rates from the nearest lane (the risk map before the
+            planner's crash traces).
     """
 
     horizon: float = 5.0
@@ -90,6 +95,7 @@ class RiskSettings:
     divider_y: float | None = None
     prediction: str = "behaviors"
     limits: EgoLimits = field(default_factory=EgoLimits)
+    ego_controller: bool = True
 
     def __post_init__(self) -> None:
         for name in ("horizon", "step", "response_time", "gate", "stop_speed",
@@ -105,6 +111,8 @@ class RiskSettings:
             raise ValueError(f"p_min must be in (0, 1); got {self.p_min!r}")
         if self.prediction not in PREDICTIONS:
             raise ValueError(f"prediction must be one of {PREDICTIONS}; got {self.prediction!r}")
+        if not isinstance(self.ego_controller, bool):
+            raise ValueError(f"ego_controller must be true or false; got {self.ego_controller!r}")
         if not isinstance(self.nis_window, int) or self.nis_window < 1:
             raise ValueError(f"nis_window must be an integer >= 1; got {self.nis_window!r}")
 

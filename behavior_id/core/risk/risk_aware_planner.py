@@ -34,7 +34,7 @@ _RANK = np.array([PROGRESS.index(a) for a in ACTIONS])
 
 
 def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.ndarray,
-                  tie: float = 0.01, changing: int = 0) -> int:
+                  tie: float = 0.01, changing: int = 0, free_by_progress: bool = True) -> int:
     """The planner's action, an index into :data:`ACTIONS`.
 
     Args:
@@ -43,6 +43,8 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
         available: 1 where the action is available ``(5,)``; at least one.
         tie: Probabilities within ``tie`` of the least count as equal.
         changing: The ego's lane change under way: +1 to the left, -1 to the right, 0 none.
+        free_by_progress: Rank conflict-free actions by progress alone (``False``: by
+            probability first, as the planner did before its crash traces).
 
     Raises:
         ValueError: On a wrong shape, a probability outside [0, 1], or no available action.
@@ -70,7 +72,7 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
             ok = np.asarray(available).astype(bool)
     least = severity[ok].min()
     keep = ok & (severity == least)
-    if least > 0:  # a conflict in every available action: the least probable ones
+    if least > 0 or not free_by_progress:  # a conflict everywhere: the least probable
         keep &= p <= p[keep].min() + tie
     candidates = np.flatnonzero(keep)
     return int(candidates[np.argmin(_RANK[candidates])])
