@@ -12,6 +12,7 @@ def row(**values: object) -> dict[str, object]:
     base: dict[str, object] = dict.fromkeys(TRACE_COLUMNS, np.nan)
     base.update(ego_changed_lane=False, other_changed_lane=False, dx_m=8.0,
                 lowest_target_speed_mps=20.0, target_speed_mps_1s=25.0, horizon_3s="near_term",
+                horizon_1s="near_term",
                 p_other_maneuver_1s=0.9)
     base.update(values)
     return base
@@ -26,7 +27,8 @@ def row(**values: object) -> dict[str, object]:
     ({"other_changed_lane": True}, False, True, "cut_in_not_avoided"),
     ({}, False, True, "faster_into_closing_gap"),
     ({"target_speed_mps_1s": 20.0}, False, False, "speed_floor"),
-    ({"horizon_3s": "none"}, False, False, "horizon_too_short"),
+    ({"horizon_3s": "none", "horizon_1s": "none"}, False, False, "conflict_not_seen"),
+    ({"horizon_3s": "none", "horizon_1s": "long_horizon"}, False, False, "horizon_too_short"),
     ({}, False, False, "other"),
 ])
 def test_each_cause_has_its_rule(values, braking, faster, expected):

@@ -27,9 +27,10 @@ marked as crashed) and reads back, at 1 s and 3 s before the crash (:data:`LEADS
    last 3 s;
 7. ``speed_floor``: the ego hit the vehicle ahead at its lowest target speed 1 s before (the
    meta-actions could not slow it further);
-8. ``horizon_too_short``: the ego hit the vehicle ahead, and 3 s before the risk map saw no
+8. ``conflict_not_seen``: the ego hit the vehicle ahead, and 1 s before the risk map saw no
    conflict for the chosen action within its horizon;
-9. ``other``.
+9. ``horizon_too_short``: the same 3 s before, with the conflict seen 1 s before;
+10. ``other``.
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ from behavior_id.core.risk.risk_taxonomy import HORIZONS
 LEADS = (1.0, 3.0)
 #: Crash causes, in the order the rules test them (module doc).
 CAUSES = ("ego_lane_change", "rear_ended_while_braking", "rear_ended", "cut_in_not_predicted",
-          "cut_in_not_avoided", "faster_into_closing_gap", "speed_floor", "horizon_too_short",
-          "other")
+          "cut_in_not_avoided", "faster_into_closing_gap", "speed_floor", "conflict_not_seen",
+          "horizon_too_short", "other")
 #: Sideways move [m] of the ego over the last 3 s that counts as its lane change, finished
 #: or not.
 EGO_SIDEWAYS = 1.0
@@ -206,6 +207,8 @@ def cause(row: dict[str, Any], *, braking: bool, faster: bool) -> str:
     speed, lowest = row[f"target_speed_mps_{min(LEADS):g}s"], row["lowest_target_speed_mps"]
     if np.isfinite(speed) and np.isfinite(lowest) and speed <= lowest + 1e-9:
         return "speed_floor"
+    if row[f"horizon_{min(LEADS):g}s"] == "none":
+        return "conflict_not_seen"
     if row[f"horizon_{max(LEADS):g}s"] == "none":
         return "horizon_too_short"
     return "other"
