@@ -753,8 +753,9 @@ COMMANDS: dict[str, Command] = {
     "calibrate": Command("fit the lane-target models (lane keeping and lane changes, by maximum "
                          "likelihood) to a scenario's traffic or to recordings",
                          _calibrate_arguments, _calibrate),
-    "plan": Command("compare the risk-aware planner (MMAE and constant-velocity predictions) with "
-                    "IDLE and random actions",
+    "plan": Command("compare the risk-aware planner (on MMAE and constant-velocity predictions, "
+                    "and before its fixes) with IDM/MOBIL, IDLE and random actions, paired on "
+                    "the seeds, and trace its crashes",
                     _plan_arguments, _plan),
     "sweep": Command('run a parameter sweep (study = "sweep") on a local process pool or a Dask '
                      "cluster",

@@ -30,6 +30,7 @@ def row(**values: object) -> dict[str, object]:
     ({"horizon_3s": "none", "horizon_1s": "none"}, False, False, "conflict_not_seen"),
     ({"horizon_3s": "none", "horizon_1s": "long_horizon"}, False, False, "horizon_too_short"),
     ({}, False, False, "other"),
+    ({"dx_m": np.nan}, False, True, "other"),  # no vehicle hit was found
 ])
 def test_each_cause_has_its_rule(values, braking, faster, expected):
     assert cause(row(**values), braking=braking, faster=faster) == expected
@@ -59,9 +60,9 @@ def test_a_recorded_crash_reads_back_the_steps_one_and_three_seconds_before():
     out = recorder.trace("mmae", 4, 4.0, 7, None, Vehicle(25.0, 30.0),
                          np.array([100.0, 25.0, 0.0, 0.0]), np.array([106.0, 0.2]))
     assert out["action_1s"] == out["action_3s"] == "FASTER"
-    assert out["p_collision_1s"] == pytest.approx(0.01 * 29)  # the step at t = 2.9 s
-    assert out["p_collision_3s"] == pytest.approx(0.01 * 9)
-    assert out["other_dy_m_3s"] == pytest.approx(4.0)      # in the left lane at 0.9 s
+    assert out["p_collision_1s"] == pytest.approx(0.01 * 30)  # the step at t = 3.0 s
+    assert out["p_collision_3s"] == pytest.approx(0.01 * 10)  # at t = 1.0 s
+    assert out["other_dy_m_3s"] == pytest.approx(4.0)      # in the left lane at 1.0 s
     assert out["p_other_maneuver_1s"] == pytest.approx(0.3)  # its right lane change
     assert out["other_changed_lane"] and not out["ego_changed_lane"]
     assert out["cause"] == "cut_in_not_predicted"

@@ -25,6 +25,14 @@ def test_mcnemar_is_the_binomial_tail_of_the_discordant_pairs():
     assert mcnemar_less(5, 0) == 1.0
 
 
+def test_newcombes_published_example():
+    # Newcombe (1998), Stat. Med. 17:2635, Table II, example (a): 36, 12, 2, 0 pairs;
+    # method 10 gives 0.0569 to 0.3404
+    c = paired_difference(*pairs(36, 12, 2, 0))
+    assert c.difference == pytest.approx(0.2)
+    assert (c.low, c.high) == pytest.approx((0.0569, 0.3404), abs=5e-5)
+
+
 def test_the_table_and_the_difference_are_read_from_the_pairs():
     c = paired_difference(*pairs(15, 5, 12, 68))
     assert (c.n, c.both, c.only_first, c.only_second) == (100, 15, 5, 12)

@@ -226,9 +226,17 @@ def test_the_constant_velocity_filter_predicts_with_a_bank_of_its_own():
     env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 10},
                    risk={"prediction": "constant_velocity_filter"})
     env.reset(seed=1)
+    observer = env.unwrapped.observer
+    calls = []
+    step = observer.assessor.step
+    observer.assessor.step = lambda ids, bank, *args: calls.append((bank, args[-1])) or step(
+        ids, bank, *args)
     for _ in range(10):
         obs, *_ = env.step(1)
-    observer = env.unwrapped.observer
+    # the others are predicted with the filter; the ego's candidates keep the main bank's noise
+    assert all(bank is observer.risk_tracks.bank for bank, _ in calls)
+    assert all(np.array_equal(q, observer.tracks.bank.Q[0]) for _, q in calls)
+    assert not np.array_equal(observer.risk_tracks.bank.Q[0], observer.tracks.bank.Q[0])
     cv, main = observer.risk_tracks, observer.tracks
     assert cv is not main and cv.bank.n_models == 1 and main.bank.n_models > 1
     np.testing.assert_array_equal(cv.ids, main.ids)

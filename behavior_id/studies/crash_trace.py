@@ -9,9 +9,11 @@ marked as crashed) and reads back, at 1 s and 3 s before the crash (:data:`LEADS
 * the ego's action, speed and target speed, and its lowest target speed;
 * the risk map's entry for that action: probability of collision, time to conflict, horizon
   class;
-* the other vehicle's track: its position relative to the ego, the probability the bank gave
-  the maneuver it was actually making (a lane change into the ego's lane, else lane keeping),
-  and the pair's time to react.
+* the other vehicle's track: its position relative to the ego (the main bank's estimate), the
+  probability the planner's prediction gave the maneuver it was actually making (a lane
+  change into the ego's lane, else lane keeping: the bank's for the MMAE planner, 0 for a lane
+  change under constant-velocity predictions, which take every track as going straight), and
+  the pair's time to react.
 
 :func:`cause` sorts each crash into one of :data:`CAUSES` by the first rule that holds:
 
@@ -30,7 +32,7 @@ marked as crashed) and reads back, at 1 s and 3 s before the crash (:data:`LEADS
 8. ``conflict_not_seen``: the ego hit the vehicle ahead, and 1 s before the risk map saw no
    conflict for the chosen action within its horizon;
 9. ``horizon_too_short``: the same 3 s before, with the conflict seen 1 s before;
-10. ``other``.
+10. ``other`` (among them a crash whose other party is not a vehicle).
 """
 
 from __future__ import annotations
@@ -102,8 +104,11 @@ class CrashRecorder:
             "tracks": {k: np.array(v) for k, v in tracks.items()}})
 
     def _at(self, lead: float) -> dict[str, Any] | None:
-        """The step ``lead`` seconds before the last one kept (``None`` before the first)."""
-        back = round(lead / self.dt)
+        """The step ``lead`` seconds before the crash (``None`` before the first kept).
+
+        The last step kept is the one whose action led to the crash, one step before it.
+        """
+        back = round(lead / self.dt) - 1
         return self._steps[-1 - back] if back < len(self._steps) else None
 
     def trace(self, policy: str, seed: int, time: float, other_id: int | None,
@@ -196,6 +201,8 @@ def cause(row: dict[str, Any], *, braking: bool, faster: bool) -> str:
     behind = np.isfinite(row["dx_m"]) and row["dx_m"] < 0
     if row["ego_changed_lane"]:
         return "ego_lane_change"
+    if not np.isfinite(row["dx_m"]):  # no vehicle found (an obstacle, say)
+        return "other"
     if behind:
         return "rear_ended_while_braking" if braking else "rear_ended"
     if row["other_changed_lane"]:

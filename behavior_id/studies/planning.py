@@ -1,6 +1,6 @@
 """The value of behavior identification to a planner, measured (``behavior-id plan``).
 
-Six policies drive the ego of a scenario's traffic, on the same seeds:
+Seven policies drive the ego of a scenario's traffic, on the same seeds:
 
 * ``mmae``: the risk-aware planner (:mod:`behavior_id.core.risk.risk_aware_planner`) on the risk map
   of the MMAE behavior predictions;
@@ -150,14 +150,14 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
     if cell.policy == "idm_mobil":  # the planner's top target speed, IDM/MOBIL's way
         ego_drives_itself(highway, float(np.max(highway.vehicle.target_speeds)))
     ego = highway.vehicle
-    recorder = CrashRecorder(scenario.dt, observer.lane_map.typical_width)
+    recorder = CrashRecorder(observer.dt, observer.lane_map.typical_width)
     idle = 1  # DiscreteMetaAction's IDLE
     speeds, lane_changes, lane = [], 0, ego.lane_index
     for _ in range(scenario.steps):
         if cell.policy in PLANNERS:
             action = planner_action(obs, highway, fixed)
             recorder.record(highway.time, action, ego, observer.ego_state, obs["risk_map"],
-                            info["tracks"])
+                            _as_predicted(info["tracks"], prediction))
         elif cell.policy == "idle":
             action = idle
         else:  # random; idm_mobil's driver ignores it
@@ -178,6 +178,17 @@ def run_episode(cell: PlanCell) -> dict[str, object]:
         row["crash"] = _trace(recorder, cell, highway, observer, ego)
     env.close()
     return row
+
+
+def _as_predicted(tracks: dict[str, np.ndarray], prediction: str) -> dict[str, np.ndarray]:
+    """``info["tracks"]`` with the maneuver probabilities the planner's prediction used.
+
+    Constant-velocity predictions take every track as going straight, whatever the bank says.
+    """
+    if prediction == "behaviors":
+        return tracks
+    n = len(tracks["vehicle_id"])
+    return {**tracks, "p_straight": np.ones(n), "p_left": np.zeros(n), "p_right": np.zeros(n)}
 
 
 def _trace(recorder: object, cell: PlanCell, highway: object, observer: object,

@@ -218,8 +218,10 @@ class ManeuverObserver(gym.Wrapper):
             predicted = self.risk_tracks
             if not np.array_equal(predicted.ids, ids):  # both banks see the same vehicles
                 raise RuntimeError("the constant-velocity filter's tracks left the bank's")
+            # the ego's own candidates take the main bank's lane-keeping noise whichever bank
+            # predicts the others
             risk = self.risk = self.assessor.step(ids, predicted.bank, self.ego_state, action,
-                                                  targets, steer_to)
+                                                  targets, steer_to, bank.Q[0])
             table.update(zip(RISK_COLUMNS, (
                 risk.p_collision, risk.time_to_conflict, risk.ttc, risk.time_to_react,
                 *(labels.astype(object) for labels in (risk.horizon, risk.expectation,

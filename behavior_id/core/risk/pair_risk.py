@@ -317,8 +317,8 @@ class RiskAssessor:
         self._candidates: dict[tuple[float, bool, bool], list] = {}
 
     def step(self, ids: np.ndarray, bank: MMAEBank, ego: np.ndarray, ego_action: int,
-             ego_targets: np.ndarray | None = None, ego_lane: float | None = None
-             ) -> PairRisk:
+             ego_targets: np.ndarray | None = None, ego_lane: float | None = None,
+             ego_Q: np.ndarray | None = None) -> PairRisk:
         """Assess after the bank's latest step.
 
         Args:
@@ -332,6 +332,10 @@ class RiskAssessor:
             ego_lane: Centre [m] of the lane the ego's controller steers to (its target lane,
                 mid-way through a lane change), from which its candidates keep or change lanes
                 as a meta-action ego's do; ``None`` takes the lane centre nearest the ego.
+            ego_Q: Process noise per step of the bank's sample time ``(4, 4)`` for the ego's
+                candidates; ``None`` takes ``bank``'s lane-keeping model's, ``bank.Q[0]``. A
+                caller predicting the others with another bank (a constant-velocity filter)
+                passes the main bank's, so that only the others' predictions differ.
 
         Returns:
             The pair risks and the risk map.
@@ -371,8 +375,9 @@ class RiskAssessor:
             weights = np.zeros((bank.n_tracks, 3))
             weights[:, 0] = 1.0
         # the ego knows its state; its candidates get the lane-keeping model's noise
+        own_Q = bank.Q[0] if ego_Q is None else np.asarray(ego_Q, dtype=np.float64)
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
-                                        bank.Q[0] * (s.step / bank.dt), s.step,
+                                        own_Q * (s.step / bank.dt), s.step,
                                         len(prediction.times))
         if ego_targets is not None:
             candidates = (track_speed(candidates[0], prediction.times, ego[0], ego[1],
