@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from behavior_id.cli import main
@@ -316,3 +317,15 @@ def test_render_shows_a_progress_bar_unless_told_not_to(tmp_path):
                         "--no-progress")
     assert quiet.returncode == 0 and "render" not in quiet.stderr
     assert (tmp_path / "a.gif").read_bytes() == (tmp_path / "b.gif").read_bytes()
+
+
+def test_plan_runs_from_its_first_seed_as_a_process(tmp_path):
+    done = behavior_id("plan", ROOT / "scenarios" / "cut_in_avoidable.toml", "--episodes", 2,
+                       "--first-seed", 7, "--policies", "idle", "--out", tmp_path,
+                       "--no-progress")
+    assert done.returncode == 0, done.stderr
+    episodes = pd.read_csv(tmp_path / "plan_episodes.csv")
+    assert episodes["seed"].tolist() == [7, 8]
+    assert (tmp_path / "plan_crashes.md").read_text() == "No planner crashed.\n"
+    one_line_error(behavior_id("plan", ROOT / "scenarios" / "cut_in_avoidable.toml",
+                               "--first-seed", -1, "--out", tmp_path), "--first-seed")

@@ -251,9 +251,20 @@ def test_without_the_ego_controller_the_candidates_are_the_constant_rate_ones():
         env = gym.make("behavior_id/highway-v0", config={**FAST, "vehicles_count": 10},
                        risk={"ego_controller": controller})
         env.reset(seed=2)
+        assessor, calls = env.unwrapped.observer.assessor, []
+        step = assessor.step
+        assessor.step = lambda *args, step=step, calls=calls: calls.append(args) or step(*args)
         for _ in range(5):
-            obs, *_ = env.step(1)
-        assert obs["risk_map"]["p_collision"].shape == (5,)
+            env.step(3)  # FASTER
+        # ego_targets, ego_lane: the meta-action ego's target speeds and lane, or none
+        targets, lane = calls[-1][4], calls[-1][5]
+        if controller:
+            ego = env.unwrapped.highway.vehicle
+            assert targets[ACTIONS.index("IDLE")] == ego.target_speed
+            assert targets[ACTIONS.index("FASTER")] >= ego.target_speed
+            assert lane is not None
+        else:
+            assert targets is None and lane is None
         assert env.unwrapped.observer.risk_settings.ego_controller is controller
         env.close()
     with pytest.raises(ValueError, match="ego_controller"):

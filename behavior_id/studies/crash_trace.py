@@ -92,11 +92,9 @@ class CrashRecorder:
                 ``horizon``).
             tracks: ``info["tracks"]`` of that step.
         """
-        speeds = getattr(ego, "target_speeds", None)
         self._steps.append({
             "time": float(time), "action": int(action), "speed": float(ego.speed),
             "target_speed": float(getattr(ego, "target_speed", np.nan)),
-            "lowest": float(speeds[0]) if speeds is not None else np.nan,
             "ego": np.array(ego_state, dtype=np.float64),
             "p_collision": np.array(risk_map["p_collision"], dtype=np.float64),
             "time_to_conflict": np.array(risk_map["time_to_conflict"], dtype=np.float64),
@@ -134,8 +132,9 @@ class CrashRecorder:
         if other_state is not None:
             row["dx_m"] = float(other_state[0] - ego_state[0])
             row["dy_m"] = float(other_state[1] - ego_state[2])
-        if self._steps:
-            row["lowest_target_speed_mps"] = self._steps[-1]["lowest"]
+        speeds = getattr(ego, "target_speeds", None)
+        if speeds is not None:
+            row["lowest_target_speed_mps"] = float(speeds[0])
         first = self._at(max(LEADS))
         row["ego_changed_lane"] = bool(first is not None and (
             self._lane(first["ego"][2]) != self._lane(ego_state[2])
@@ -180,7 +179,7 @@ class CrashRecorder:
         return int(np.round(y / self.lane_width))
 
     def _maneuver_probability(self, tracks: dict[str, np.ndarray], i: int, dy: float) -> float:
-        """The bank's probability of the other's maneuver.
+        """The recorded probability of the other's maneuver (:meth:`record`'s ``tracks``).
 
         Its lane change towards the ego's lane, or its lane keeping when it shares that lane.
         """
@@ -198,12 +197,11 @@ def cause(row: dict[str, Any], *, braking: bool, faster: bool) -> str:
         braking: The ego chose ``SLOWER`` or lost more than 1 m/s in the last second.
         faster: The ego chose ``FASTER`` in the last 3 s.
     """
-    behind = np.isfinite(row["dx_m"]) and row["dx_m"] < 0
     if row["ego_changed_lane"]:
         return "ego_lane_change"
     if not np.isfinite(row["dx_m"]):  # no vehicle found (an obstacle, say)
         return "other"
-    if behind:
+    if row["dx_m"] < 0:  # hit from behind
         return "rear_ended_while_braking" if braking else "rear_ended"
     if row["other_changed_lane"]:
         p = row[f"p_other_maneuver_{min(LEADS):g}s"]

@@ -216,7 +216,7 @@ class ManeuverObserver(gym.Wrapper):
                 action, steer_to = ACTIONS.index("IDLE"), float(y - offset)
             self.assessor.lane_centres = self.lane_map.travel_centres(x)
             predicted = self.risk_tracks
-            if not np.array_equal(predicted.ids, ids):  # both banks see the same vehicles
+            if predicted is not self.tracks and not np.array_equal(predicted.ids, ids):
                 raise RuntimeError("the constant-velocity filter's tracks left the bank's")
             # the ego's own candidates take the main bank's lane-keeping noise whichever bank
             # predicts the others

@@ -232,12 +232,9 @@ class BehaviorEnv(gym.Env):
             behavior[:m] = bank.maneuver_weights[nearest]
             state[:m] = np.clip(bank.x[nearest] - np.array([ego[0], 0.0, ego[2], 0.0]),
                                 -self._state_bound, self._state_bound)
-            if s.prediction == "constant_velocity":
-                predicted_by = predict_constant_velocity(bank, s.horizon, s.step, nearest)
-            else:  # the bank the risk map predicts with: the main one or the CV filter's
-                predicted_by = predict_bank(observer.risk_tracks.bank, s.horizon, s.step,
-                                            nearest)
-            means, _ = predicted_by.mixture()
+            # as the risk map predicts: the main bank's or the CV filter's tracks
+            predict = predict_bank if s.prediction == "behaviors" else predict_constant_velocity
+            means, _ = predict(observer.risk_tracks.bank, s.horizon, s.step, nearest).mixture()
             predicted[:m] = np.clip(means[..., [0, 2]] - ego[[0, 2]], -self._predicted_bound,
                                     self._predicted_bound)
         mask = np.zeros(len(ACTIONS), dtype=np.int8)

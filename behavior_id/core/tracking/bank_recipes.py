@@ -101,6 +101,14 @@ def maneuver_models(lane_width: float, length: float, jacobian_form: str = "exac
                                    jacobian_form=jacobian_form) for side in ("left", "right"))]
 
 
+def measurement_variance(config: ManeuverBankConfig, white_std: float) -> float:
+    """The banks' per-axis measurement variance [m^2].
+
+    The config's ``R``, else the white noise's variance, at least 1e-4 (1 cm^2).
+    """
+    return config.R if config.R is not None else max(white_std ** 2, 1e-4)
+
+
 def build(name: str, config: ManeuverBankConfig, dt: float, lane_map: LaneMap,
           shape: LaneChangeShape, white_std: float) -> TrackedBank:
     """A tracked bank of the variant ``name``.
@@ -127,7 +135,7 @@ def build(name: str, config: ManeuverBankConfig, dt: float, lane_map: LaneMap,
         raise ValueError(f"variant must be one of {tuple(RECIPES)}; got {name!r}")
     recipe = RECIPES[name]
     shape = config.shape(shape)
-    r = config.R if config.R is not None else max(white_std ** 2, 1e-4)
+    r = measurement_variance(config, white_std)
     floor = config.weight_floor if recipe.estimator == "mmae_floor" else 0.0
     if recipe.models == "lane_target" and floor and config.lane_weight_floor is not None:
         floor = config.lane_weight_floor
@@ -176,7 +184,7 @@ def constant_velocity_filter(config: ManeuverBankConfig, dt: float, white_std: f
     noise ``Q_lane_change_per_s`` (both velocities free to follow a maneuver), the bank's R, P0
     and initial speed; its one weight is 1, every track straight.
     """
-    r = config.R if config.R is not None else max(white_std ** 2, 1e-4)
     _, free = config.process_noise(dt, "sinusoid")
-    return TrackedBank([ConstantVelocity()], dt, free[None], r * np.eye(2),
+    return TrackedBank([ConstantVelocity()], dt, free[None],
+                       measurement_variance(config, white_std) * np.eye(2),
                        config.initial_covariance(), config.initial_speed)
