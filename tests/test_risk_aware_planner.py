@@ -56,6 +56,25 @@ def test_a_lane_change_under_way_is_finished_unless_going_on_is_near_term():
         choose_action(p, h, ALL, changing=2)
 
 
+def test_one_lane_change_at_a_time():
+    # highway_dense seed 13, 4.8 s: changing to the right, a second LANE_RIGHT the only action
+    # without a conflict; the planner before this rule chained it across three lanes
+    p = np.array([0.036, 0.561, 0.036, 0.881, 0.561])
+    h = np.array([NONE, LONG, NONE, LONG, LONG])
+    assert choose_action(p, h, ALL) == action("LANE_LEFT")  # no commitment: the first free one
+    assert choose_action(p, h, ALL, changing=-1) == action("IDLE")  # neither lane change
+    # going on near-term: the reversal comes back, the second lane change does not
+    h[ACTIONS.index("IDLE")] = NEAR
+    assert choose_action(p, h, ALL, changing=-1) == action("LANE_LEFT")
+    # mirrored, changing to the left: LANE_RIGHT is the reversal; without it, not LANE_LEFT
+    assert choose_action(p, h, ALL, changing=1) == action("LANE_RIGHT")
+    mask = np.array([1, 1, 0, 1, 1])
+    assert choose_action(p, h, mask, changing=1) == action("SLOWER")
+    # a lane change as the only available action is still taken
+    only = np.array([0, 0, 1, 0, 0])
+    assert choose_action(p, h, only, changing=-1) == action("LANE_RIGHT")
+
+
 def test_only_available_actions_are_chosen():
     mask = np.array([0, 1, 1, 0, 1])
     assert choose_action(np.zeros(5), np.full(5, NONE), mask) == action("IDLE")

@@ -17,6 +17,11 @@ A lane change under way (``changing``: +1 to the left, -1 to the right) is finis
 action that reverses it is not a candidate unless going on (``IDLE``) has a near-term
 conflict. Without this commitment the ego aborted a lane change as soon as going on showed a
 long-horizon conflict that the abort did not, and started it again a step later.
+
+One lane at a time: while a lane change is under way, a further one in the same direction is
+not a candidate, near-term conflict or not. highway-env moves the target a lane further at each
+such action, and a crash trace (``highway_dense`` seed 13) showed the ego chaining four of them
+across three lanes in about a second, into a vehicle changing lanes towards it.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
         available: 1 where the action is available ``(5,)``; at least one.
         tie: Probabilities within ``tie`` of the least count as equal.
         changing: The ego's lane change under way: +1 to the left, -1 to the right, 0 none.
+            Its reversal is a candidate only when ``IDLE`` has a near-term conflict, and a
+            second one in its direction never is (unless nothing else is available).
         free_by_progress: Rank conflict-free actions by progress alone (``False``: by
             probability first, as the planner did before its crash traces).
 
@@ -65,11 +72,13 @@ def choose_action(p_collision: np.ndarray, horizon: np.ndarray, available: np.nd
         raise ValueError(f"changing must be -1, 0 or +1; got {changing!r}")
     severity = SEVERITY[h]
     idle = ACTIONS.index("IDLE")
-    if changing and severity[idle] < SEVERITY[HORIZONS.index("near_term")]:
-        ok = ok.copy()
-        ok[ACTIONS.index("LANE_RIGHT" if changing > 0 else "LANE_LEFT")] = False
-        if not ok.any():  # reversing was all there was
-            ok = np.asarray(available).astype(bool)
+    if changing:
+        committed = ok.copy()
+        committed[ACTIONS.index("LANE_LEFT" if changing > 0 else "LANE_RIGHT")] = False
+        if severity[idle] < SEVERITY[HORIZONS.index("near_term")]:
+            committed[ACTIONS.index("LANE_RIGHT" if changing > 0 else "LANE_LEFT")] = False
+        if committed.any():  # else a lane change was all there was
+            ok = committed
     least = severity[ok].min()
     keep = ok & (severity == least)
     if least > 0 or not free_by_progress:  # a conflict everywhere: the least probable
