@@ -513,10 +513,21 @@ def _replay_arguments(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
+#: The parts of ``behavior-id benchmark``, each writing its own tables.
+BENCHMARK_PARTS = ("bank", "observer", "sweep", "replay", "sumo")
+
+
 def _benchmark_arguments(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("--sizes", type=_positive_int, nargs="+",
                        default=[1, 100, 10_000, 100_000], help="numbers of tracks n")
+    bench.add_argument("--parts", nargs="+", choices=BENCHMARK_PARTS, default=list(BENCHMARK_PARTS),
+                       help="the benchmarks to run (default: all): bank (bank_throughput.csv, "
+                            "soa_crossover.csv), observer, sweep, replay, sumo")
     bench.add_argument("--steps", type=_positive_int, default=20, help="steps timed per repeat")
+    bench.add_argument("--crossover-sizes", type=_positive_int, nargs="+",
+                       default=[1, 4, 16, 64, 256, 1024, 4096],
+                       help="numbers of tracks at which the soa kernel's serial and "
+                            "vectorised loops are timed")
     bench.add_argument("--filterpy-tracks", type=_positive_int, default=100,
                        help="tracks timed in the filterpy loop (its cost is linear in n)")
     bench.add_argument("--observer-vehicles", type=_positive_int, nargs="+",
@@ -682,26 +693,32 @@ def _replay(args: argparse.Namespace, session: Session) -> None:
 
 
 def _benchmark(args: argparse.Namespace, session: Session) -> None:
-    from behavior_id.benchmarks.bank import run_benchmark
-    from behavior_id.benchmarks.observer import run_observer_benchmark
-
     out = writable_folder(args.out)
-    table = run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
-    print(table.to_string(index=False))
-    table = run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
-    print(table.to_string(index=False))
-    from behavior_id.benchmarks.sweep import run_sweep_benchmark
+    parts = set(args.parts)
+    if "bank" in parts:
+        from behavior_id.benchmarks.bank import run_benchmark, run_crossover
 
-    table = run_sweep_benchmark(args.sweep_cells, out)
-    print(table.to_string(index=False))
-    from behavior_id.benchmarks.replay import run_replay_benchmark
+        print(run_benchmark(args.sizes, args.steps, args.filterpy_tracks, out)
+              .to_string(index=False))
+        print(run_crossover(args.crossover_sizes, args.steps, out).to_string(index=False))
+    if "observer" in parts:
+        from behavior_id.benchmarks.observer import run_observer_benchmark
 
-    table = run_replay_benchmark(args.replay_tracks, out_dir=out)
-    print(table.to_string(index=False))
-    from behavior_id.benchmarks.sumo import run_sumo_benchmark
+        print(run_observer_benchmark(args.observer_vehicles, args.observer_steps, out)
+              .to_string(index=False))
+    if "sweep" in parts:
+        from behavior_id.benchmarks.sweep import run_sweep_benchmark
 
-    table = run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
-    print(table.to_string(index=False))
+        print(run_sweep_benchmark(args.sweep_cells, out).to_string(index=False))
+    if "replay" in parts:
+        from behavior_id.benchmarks.replay import run_replay_benchmark
+
+        print(run_replay_benchmark(args.replay_tracks, out_dir=out).to_string(index=False))
+    if "sumo" in parts:
+        from behavior_id.benchmarks.sumo import run_sumo_benchmark
+
+        print(run_sumo_benchmark(args.sumo_vehicles, args.sumo_seconds, out)
+              .to_string(index=False))
 
 
 def _docs(args: argparse.Namespace, session: Session) -> int:

@@ -1,4 +1,4 @@
-"""The fused bank step (one compiled pass per step) against the unfused reference kernels."""
+"""The fused and structure-of-arrays bank steps against the unfused reference kernels."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def every_model_kind():
             LaneTarget("right", 3.7, 0.3, 0.9, acceleration=-4.0)]
 
 
-def random_bank(rng, n, floor, kind="mmae"):
+def random_bank(rng, n, floor, kind="mmae", kernel="fused"):
     models = every_model_kind()
     m = len(models)
     x0 = np.array([0.0, 10.0, 0.0, 0.0]) + rng.normal(0.0, [2.0, 1.0, 0.5, 0.2], (n, 4))
@@ -40,7 +40,7 @@ def random_bank(rng, n, floor, kind="mmae"):
     R = helpers.random_spd(rng, 2, 0.05)
     if kind == "imm":
         bank = IMMBank(models, DT, Q, R, x0, P0, transition=transition_matrix(m, 0.95))
-        bank.fused = True  # opt-in (mmae_bank.FUSED)
+        bank.kernel = kernel  # opt-in (mmae_bank.KERNEL)
         return bank
     bank = MMAEBank(models, DT, Q, R, x0, P0, weight_floor=floor)
     geometry = np.asarray(bank.model_params)[:, :, [3, 1, 7, 8]].copy()
@@ -48,7 +48,7 @@ def random_bank(rng, n, floor, kind="mmae"):
     geometry[:, lane_target, 2] = rng.normal(0.0, 0.05, (n, len(lane_target)))  # slope
     geometry[:, lane_target, 3] = rng.normal(0.0, 1e-3, (n, len(lane_target)))  # bend
     bank.set_lane_geometry(geometry)
-    bank.fused = True  # opt-in (mmae_bank.FUSED)
+    bank.kernel = kernel  # opt-in (mmae_bank.KERNEL)
     return bank
 
 
@@ -60,26 +60,88 @@ def run(bank, z):
     return out
 
 
+def measurements(rng, n, steps):
+    z = np.stack([rng.normal([10.0 * DT * k, 0.0], [1.0, 0.6], (n, 2))
+                  for k in range(1, steps + 1)])
+    z[rng.random((steps, n)) < 0.1] = np.nan  # 10 % missing rows
+    return z
+
+
+#: Agreement with the unfused kernels: the fused step does their arithmetic (the combination's
+#: weights from a compiled exp); the soa step normalises the weights by one division.
+RTOL = {"fused": 1e-12, "soa": 1e-10}
+
+
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("floor", [0.0, 1e-3])
 @pytest.mark.parametrize("kind", ["mmae", "imm"])
-def test_fused_step_equals_the_unfused_kernels(seed, floor, kind):
+@pytest.mark.parametrize("kernel", ["fused", "soa"])
+@pytest.mark.parametrize("n", [60, 1])
+def test_the_fast_steps_equal_the_unfused_kernels(seed, floor, kind, kernel, n, monkeypatch):
+    # 60 tracks: the soa kernel's loops over all tracks (vectorised); 1: its serial kernel
+    monkeypatch.setattr(mmae_bank, "SOA_PARALLEL_TRACKS", 10)
     rng = np.random.default_rng(seed)
-    n, steps = 60, 40
-    z = np.array([0.0, 0.0]) + np.stack([rng.normal([10.0 * DT * k, 0.0], [1.0, 0.6], (n, 2))
-                                         for k in range(1, steps + 1)])
-    z[rng.random((steps, n)) < 0.1] = np.nan  # 10 % missing rows
-    unfused = random_bank(np.random.default_rng(seed), n, floor, kind)
-    fused = random_bank(np.random.default_rng(seed), n, floor, kind)
-    unfused.fused = False
-    for got, want in zip(run(fused, z), run(unfused, z), strict=True):
+    z = measurements(rng, n, 40)
+    unfused = random_bank(np.random.default_rng(seed), n, floor, kind, "unfused")
+    fast = random_bank(np.random.default_rng(seed), n, floor, kind, kernel)
+    for got, want in zip(run(fast, z), run(unfused, z), strict=True):
         for key in KEYS:
-            np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-12,
+            np.testing.assert_allclose(got[key], want[key], rtol=RTOL[kernel],
+                                       atol=RTOL[kernel], err_msg=key)
+
+
+def test_the_soa_kernel_follows_every_change_to_the_bank():
+    """Tracks added and dropped, weights set, filters restarted, maneuvers re-anchored and
+    lane geometry set between soa steps: the soa bank still equals the unfused one."""
+    rng = np.random.default_rng(7)
+    banks = [random_bank(np.random.default_rng(7), 30, 1e-3, kernel=k)
+             for k in ("unfused", "soa")]
+    z = measurements(rng, 40, 12)
+
+    def compare():
+        want, got = ({key: np.array(getattr(b, key)) for key in KEYS} for b in banks)
+        for key in KEYS:
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-10, atol=1e-10,
                                        err_msg=key)
+
+    changes = [
+        lambda b: b.add_tracks(np.tile([0.5, 9.0, 0.1, 0.0], (10, 1)), 0.3 * np.eye(4)),
+        lambda b: b.keep_tracks(np.arange(b.n_tracks) % 4 != 1),
+        lambda b: b.set_log_weights(np.log(np.full(b.log_weights.shape, 1 / b.n_models))),
+        lambda b: b.restart_models(np.arange(b.n_tracks * b.n_models).reshape(
+            b.n_tracks, b.n_models) % 5 == 0),
+        lambda b: b.set_starts(np.asarray(b.starts) + 1.5),
+        lambda b: b.set_lane_geometry(np.asarray(b.model_params)[:, :, [3, 1, 7, 8]] * 1.01),
+    ]
+    for k, change in enumerate(changes):
+        for bank in banks:
+            bank.step(z[2 * k, :bank.n_tracks])
+            bank.step(z[2 * k + 1, :bank.n_tracks])
+        compare()
+        for bank in banks:
+            change(bank)
+        compare()
+
+
+def test_the_soa_kernel_refuses_a_bad_row_and_keeps_its_state():
+    bank = random_bank(np.random.default_rng(0), 5, 0.0, kernel="soa")
+    bank.step(np.zeros((5, 2)))
+    before = {key: np.array(getattr(bank, key)) for key in KEYS}
+    z = np.zeros((5, 2))
+    z[3, 1] = np.inf
+    with pytest.raises(ValueError, match="z row 3 must be finite or all NaN"):
+        bank.step(z)
+    for key in KEYS:
+        np.testing.assert_array_equal(getattr(bank, key), before[key], err_msg=key)
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        bank.kernel = "simd"
+        bank.step(np.zeros((5, 2)))
 
 
 @pytest.mark.parametrize("seed", range(2))
-def test_threads_give_the_serial_numbers_bit_for_bit(seed, monkeypatch):
+@pytest.mark.parametrize("kernel", ["fused", "soa"])
+def test_threads_give_the_serial_numbers_bit_for_bit(seed, kernel, monkeypatch):
+    """The threaded (and, soa, vectorised) kernel against the serial one."""
     rng = np.random.default_rng(seed)
     n = 300
     z = rng.normal([1.0, 0.0], [1.0, 0.6], (5, n, 2))
@@ -87,14 +149,16 @@ def test_threads_give_the_serial_numbers_bit_for_bit(seed, monkeypatch):
     results = []
     for threshold in (10**9, 1):
         monkeypatch.setattr(mmae_bank, "PARALLEL_TRACKS", threshold)
-        results.append(run(random_bank(np.random.default_rng(seed), n, 1e-3), z))
+        monkeypatch.setattr(mmae_bank, "SOA_PARALLEL_TRACKS", threshold)
+        results.append(run(random_bank(np.random.default_rng(seed), n, 1e-3, kernel=kernel), z))
     for got, want in zip(*results, strict=True):
         for key in KEYS:
             np.testing.assert_array_equal(got[key], want[key], err_msg=key)
 
 
-def test_an_array_kept_from_a_step_keeps_its_values():
-    bank = random_bank(np.random.default_rng(0), 20, 0.0)
+@pytest.mark.parametrize("kernel", ["fused", "soa"])
+def test_an_array_kept_from_a_step_keeps_its_values(kernel):
+    bank = random_bank(np.random.default_rng(0), 20, 0.0, kernel=kernel)
     bank.step(np.zeros((20, 2)))
     kept = {key: getattr(bank, key) for key in KEYS}
     copies = {key: np.array(value) for key, value in kept.items()}
@@ -104,20 +168,22 @@ def test_an_array_kept_from_a_step_keeps_its_values():
         np.testing.assert_array_equal(kept[key], copies[key], err_msg=key)
 
 
-def step_threaded_bank(n: int) -> np.ndarray:
+def step_threaded_bank(n: int, kernel: str) -> np.ndarray:
     """A few threaded steps of a fresh bank (run in a forked worker too)."""
-    mmae_bank.PARALLEL_TRACKS = 1
-    bank = random_bank(np.random.default_rng(1), n, 0.0)
+    mmae_bank.PARALLEL_TRACKS = mmae_bank.SOA_PARALLEL_TRACKS = 1
+    bank = random_bank(np.random.default_rng(1), n, 0.0, kernel=kernel)
     for _ in range(3):
         bank.step(np.zeros((n, 2)))
     return np.array(bank.x)
 
 
-def test_a_forked_worker_steps_threaded_banks_after_its_parent_did(monkeypatch):
+@pytest.mark.parametrize("kernel", ["fused", "soa"])
+def test_a_forked_worker_steps_threaded_banks_after_its_parent_did(kernel, monkeypatch):
     """The process pool forks its workers; GNU OpenMP would kill them (numba's default here)."""
     monkeypatch.setattr(mmae_bank, "PARALLEL_TRACKS", 1)
-    want = step_threaded_bank(50)
+    monkeypatch.setattr(mmae_bank, "SOA_PARALLEL_TRACKS", 1)
+    want = step_threaded_bank(50, kernel)
     context = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(1, mp_context=context) as pool:
-        np.testing.assert_array_equal(pool.submit(step_threaded_bank, 50).result(timeout=120),
-                                      want)
+        got = pool.submit(step_threaded_bank, 50, kernel).result(timeout=120)
+    np.testing.assert_array_equal(got, want)

@@ -1,5 +1,6 @@
 """The benchmark command writes its tables (the timings themselves are not asserted)."""
 
+import os
 import subprocess
 import sys
 
@@ -28,11 +29,23 @@ def test_benchmark_writes_both_tables(tmp_path):
                  "--out", str(tmp_path)]) == 0
     bank = pd.read_csv(tmp_path / "bank_throughput.csv")
     assert list(bank["n_tracks"]) == [1, 3]
-    assert (bank["bank_vehicle_steps_per_s"] > 0).all()
+    assert (bank.filter(like="vehicle_steps_per_s") > 0).all().all()
     np.testing.assert_allclose(bank["speedup"], bank["bank_vehicle_steps_per_s"]
                                / bank["filterpy_vehicle_steps_per_s"], rtol=1e-3)
-    np.testing.assert_allclose(bank["mmae_over_imm"], bank["bank_vehicle_steps_per_s"]
+    np.testing.assert_allclose(bank["mmae_over_imm"], bank["fused_vehicle_steps_per_s"]
                                / bank["imm_vehicle_steps_per_s"], rtol=1e-3)
+    np.testing.assert_allclose(bank["bank_vehicle_steps_per_s"],
+                               bank["soa_vehicle_steps_per_s"])  # the fastest kernel's
+    for kernel in ("fused_1thread", "fused", "soa_1thread", "soa"):
+        np.testing.assert_allclose(bank[f"{kernel}_over_unfused"],
+                                   bank[f"{kernel}_vehicle_steps_per_s"]
+                                   / bank["unfused_vehicle_steps_per_s"], rtol=1e-3)
+    crossover = pd.read_csv(tmp_path / "soa_crossover.csv")
+    assert list(crossover["n_tracks"]) == [1, 4, 16, 64, 256, 1024, 4096]
+    np.testing.assert_allclose(crossover["threaded_over_serial"],
+                               crossover["threaded_vehicle_steps_per_s"]
+                               / crossover["serial_vehicle_steps_per_s"], rtol=1e-3, atol=1e-4)
+    assert set(crossover["cores"]) == {os.cpu_count()}
     observer = pd.read_csv(tmp_path / "observer_overhead.csv")
     assert list(observer["vehicles"]) == [10]
     assert (observer[["bare_ms_per_step", "observed_ms_per_step", "with_risk_ms_per_step"]]

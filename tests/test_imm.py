@@ -7,9 +7,18 @@ import numpy as np
 import pytest
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
+import behavior_id.core.filters.mmae_bank as mmae_bank
 from behavior_id.core.filters.imm import IMMBank, mix, transition_matrix
 from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.tracking.bank_recipes import maneuver_models
+
+
+@pytest.fixture(autouse=True, params=mmae_bank.KERNELS)
+def kernel(request, monkeypatch):
+    """Every test of this module on each of the bank's kernels (a new bank's default)."""
+    monkeypatch.setattr(mmae_bank, "KERNEL", request.param)
+    return request.param
+
 
 DT = 0.1
 H = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])

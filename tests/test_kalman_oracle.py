@@ -7,11 +7,20 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter, MMAEFilterBank
 
+import behavior_id.core.filters.mmae_bank as mmae_bank
 from behavior_id.core.filters import kalman
 from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.models.constant_velocity import ConstantVelocity
 from behavior_id.core.models.lane_change import SinusoidalLaneChange
 from behavior_id.core.truth.synthetic_truth import measure, simulate
+
+
+@pytest.fixture(autouse=True, params=mmae_bank.KERNELS)
+def kernel(request, monkeypatch):
+    """Every test of this module on each of the bank's kernels (a new bank's default)."""
+    monkeypatch.setattr(mmae_bank, "KERNEL", request.param)
+    return request.param
+
 
 SEEDS = range(6)
 DT = 0.1

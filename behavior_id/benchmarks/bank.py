@@ -16,12 +16,17 @@ loop's time is ``scipy.stats.multivariate_normal.logpdf``, so a lean loop whose 
 the likelihood in closed form is timed too: the ratio to it is the one that does not flatter
 the bank.
 
-The bank runs its fused step (:mod:`behavior_id.core.filters.fused_step`) on one thread and on
-all of numba's threads (``numba.set_num_threads``; the bank only threads from
-:data:`~behavior_id.core.filters.mmae_bank.PARALLEL_TRACKS` tracks on), beside the unfused
-kernels it replaced (``unfused_*``, the bank before issue 17), in the same run. The phase shares
-``*_pct`` are of those unfused kernels, each timed alone against the unfused step: the fused
-pass has no phases to time.
+The bank runs each of its kernels (:data:`~behavior_id.core.filters.mmae_bank.KERNELS`) in the
+same run: the unfused kernels (``unfused_*``, the bank's default and the bank before issue 17),
+the fused pass (``fused_*``, :mod:`behavior_id.core.filters.fused_step`) and the
+structure-of-arrays step (``soa_*``, :mod:`behavior_id.core.filters.soa_step`), the last two
+on one thread and on all of numba's threads (``numba.set_num_threads``; they thread from
+``PARALLEL_TRACKS`` and ``SOA_PARALLEL_TRACKS`` tracks on). ``bank_*`` is the soa step on all
+threads. The phase shares ``*_pct`` are of the unfused kernels, each timed alone
+against the unfused step: the fused passes have no phases to time.
+
+:func:`run_crossover` times the soa kernel's serial pass against its threaded one (on one
+thread and on all) at small ``n``, the measurement behind ``SOA_PARALLEL_TRACKS``.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ except ModuleNotFoundError as error:
     raise ConfigError("the benchmark times a filterpy loop, and filterpy is not installed "
                       "(pip install -e \".[bench]\")") from error
 
+from behavior_id.core.filters import soa_step
 from behavior_id.core.filters.imm import IMMBank, transition_matrix
 from behavior_id.core.filters.kalman import predict_kernel, update_kernel
 from behavior_id.core.filters.mixture import combine_kernel, log_weights_kernel
@@ -129,23 +135,33 @@ def _best_of(fn: Callable[[], None]) -> float:
     return best
 
 
-def _mmae(n: int) -> MMAEBank:
-    bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
-    bank.fused = True  # the fused pass (opt-in: mmae_bank.FUSED)
-    return bank
+def _bank(kernel: str) -> Callable[[int], MMAEBank]:
+    def make(n: int) -> MMAEBank:
+        bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
+        bank.kernel = kernel
+        return bank
+    return make
 
 
-def _unfused(n: int) -> MMAEBank:
-    bank = _mmae(n)
-    bank.fused = False  # the four kernels of the bank before the fused step
-    return bank
+_unfused, _fused, _soa = _bank("unfused"), _bank("fused"), _bank("soa")
+_mmae = _soa  # the fastest kernel
 
 
 def _imm(n: int) -> MMAEBank:
     bank = IMMBank(MODELS, DT, Q, R, X0, P0, n_tracks=n,
                    transition=transition_matrix(len(MODELS), IMM_STAY))
-    bank.fused = True  # like the MMAE bank it is compared with
+    bank.kernel = "fused"  # its mixing leaves the soa buffer every step
     return bank
+
+
+def _threads(count: int, fn: Callable[[], float]) -> float:
+    """``fn()`` on ``count`` of numba's threads."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(count)
+    try:
+        return fn()
+    finally:
+        numba.set_num_threads(threads)
 
 
 def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:
@@ -228,10 +244,9 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         out_dir: Output folder.
 
     Returns:
-        One row per size with the rates (the bank on all threads and on one, the unfused
-        bank, IMM, the filterpy loop and the lean one), their ratios, the unfused bank's
-        phase shares and the peak
-        resident memory of each implementation, each in a fresh process
+        One row per size with the rates (each kernel, the fast ones on one thread and on all,
+        IMM, the filterpy loop and the lean one), their ratios, the unfused bank's phase
+        shares and the peak resident memory of each implementation, each in a fresh process
         (:mod:`behavior_id.runtime.peak_memory`; ``baseline_rss_mib`` is such a process that only
         imports this module).
     """
@@ -242,32 +257,74 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         timed = min(n, filterpy_tracks)
         reference = timed * steps / time_filterpy(timed, steps)
         lean = timed * steps / time_filterpy(timed, steps, lean=True)
-        unfused = n * steps / time_bank(n, steps, _unfused)
-        numba.set_num_threads(1)
-        try:
-            one_thread = n * steps / time_bank(n, steps)
-        finally:
-            numba.set_num_threads(threads)
-        ours = n * steps / time_bank(n, steps)
+        rate = {}  # interleaved: each kernel beside the others, on 1 thread and on all
+        for name, make in (("unfused", _unfused), ("fused", _fused), ("soa", _soa)):
+            rate[name] = n * steps / time_bank(n, steps, make)
+            if name != "unfused":
+                rate[f"{name}_1thread"] = _threads(
+                    1, lambda n=n, make=make: n * steps / time_bank(n, steps, make))
         imm = n * steps / time_bank(n, steps, _imm)
+        ours = rate["soa"]
         rows.append({"n_tracks": n, "models": len(MODELS), "steps": steps,
                      "bank_vehicle_steps_per_s": ours,
                      "filterpy_vehicle_steps_per_s": reference,
                      "filterpy_tracks_timed": timed, "speedup": ours / reference,
                      **phase_shares(n, steps), "imm_vehicle_steps_per_s": imm,
-                     "mmae_over_imm": ours / imm, "baseline_rss_mib": baseline,
+                     "mmae_over_imm": rate["fused"] / imm, "baseline_rss_mib": baseline,
                      "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
                      "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
                      "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps),
-                     "threads": threads, "bank_1thread_vehicle_steps_per_s": one_thread,
-                     "unfused_vehicle_steps_per_s": unfused,
-                     "over_unfused_1thread": one_thread / unfused,
-                     "over_unfused": ours / unfused,
+                     "threads": threads,
+                     "unfused_vehicle_steps_per_s": rate["unfused"],
+                     **{f"{name}_vehicle_steps_per_s": rate[name]
+                        for name in ("fused_1thread", "fused", "soa_1thread", "soa")},
+                     **{f"{name}_over_unfused": rate[name] / rate["unfused"]
+                        for name in ("fused_1thread", "fused", "soa_1thread", "soa")},
                      "lean_filterpy_vehicle_steps_per_s": lean,
                      "speedup_over_lean": ours / lean,
-                     "speedup_1thread_over_lean": one_thread / lean})
+                     "speedup_1thread_over_lean": rate["soa_1thread"] / lean})
     from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
     table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
+    return table
+
+
+def run_crossover(sizes: Sequence[int], steps: int, out_dir: str | Path) -> pd.DataFrame:
+    """Time the soa kernel's serial loop against its threaded one; write ``soa_crossover.csv``.
+
+    The kernels are called directly on a bank's buffer (no Python around them), so the
+    table shows from how many tracks the threaded kernel (a thread launch per step, blocks
+    split over the threads) pays, on one thread and on all: ``SOA_PARALLEL_TRACKS``.
+
+    Args:
+        sizes: Numbers of tracks n.
+        steps: Kernel calls per timed repeat.
+        out_dir: Output folder.
+    """
+    rows = []
+    threads = numba.get_num_threads()
+    for n in sizes:
+        bank = _soa(n)
+        z = np.ascontiguousarray(_measurements(n, 1)[:, 0])
+        bank.step(z)
+        args = (bank._buf, np.empty_like(bank._buf), np.empty((n, 4)), np.empty((n, 4, 4)),
+                bank._tp, bank._constants, z)
+
+        def timed(kernel: Callable[..., int], n: int = n, args: tuple = args) -> float:
+            kernel(*args)  # compiled outside the timing
+            return n * steps / _best_of(lambda: [kernel(*args) for _ in range(steps)])
+
+        serial = timed(soa_step.soa_step)
+        one = _threads(1, lambda timed=timed: timed(soa_step.soa_step_parallel))
+        every = timed(soa_step.soa_step_parallel)
+        rows.append({"n_tracks": n, "serial_vehicle_steps_per_s": serial,
+                     "threaded_1thread_vehicle_steps_per_s": one,
+                     "threaded_vehicle_steps_per_s": every, "threads": threads,
+                     "threaded_1thread_over_serial": one / serial,
+                     "threaded_over_serial": every / serial})
+    from behavior_id.benchmarks.sumo import cpu_model
+
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
+    write_csv(table.round(4), Path(out_dir) / "soa_crossover.csv")
     return table

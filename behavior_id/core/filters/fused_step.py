@@ -41,7 +41,12 @@ import os
 import numba
 from numba import njit, prange
 
-from behavior_id.core.filters.kalman import LOG_2PI, joseph_update, write_update
+from behavior_id.core.filters.kalman import (
+    LOG_2PI,
+    joseph_update,
+    transported_covariance,
+    write_update,
+)
 from behavior_id.core.models.motion_model import lateral_row, lateral_velocity_next, speed_next
 
 # numba picks its threading layer at the first threaded launch: TBB if installed, else OpenMP.
@@ -84,23 +89,18 @@ def _track_step(t, x, P, log_w, p, Q, R, z, dt, floor, shrink, log_floor, x_out,
         p00, p01, p02, p03 = P[t, j, 0, 0], P[t, j, 0, 1], P[t, j, 0, 2], P[t, j, 0, 3]
         p11, p12, p13 = P[t, j, 1, 1], P[t, j, 1, 2], P[t, j, 1, 3]
         p22, p23, p33 = P[t, j, 2, 2], P[t, j, 2, 3], P[t, j, 3, 3]
-        m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
-        m10, m11, m12, m13 = e * p01, e * p11, e * p12, e * p13
-        m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
-        m30 = a * p00 + b * p01 + c * p02 + d * p03
-        m31 = a * p01 + b * p11 + c * p12 + d * p13
-        m32 = a * p02 + b * p12 + c * p22 + d * p23
-        m33 = a * p03 + b * p13 + c * p23 + d * p33
-        p00 = m00 + dt * m01 + Q[q, 0, 0]  # the prior P-, in registers from here on
-        p11 = e * m11 + Q[q, 1, 1]
-        p22 = m22 + dt * m23 + Q[q, 2, 2]
-        p33 = a * m30 + b * m31 + c * m32 + d * m33 + Q[q, 3, 3]
-        p01 = e * m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
-        p02 = m02 + dt * m03 + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
-        p03 = a * m00 + b * m01 + c * m02 + d * m03 + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0])
-        p12 = m12 + dt * m13 + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
-        p13 = a * m10 + b * m11 + c * m12 + d * m13 + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1])
-        p23 = a * m20 + b * m21 + c * m22 + d * m23 + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2])
+        f = transported_covariance(p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, a, b, c, d,
+                                   e, dt)
+        p00 = f[0] + Q[q, 0, 0]  # the prior P- = F P F' + Q, in registers from here on
+        p11 = f[4] + Q[q, 1, 1]
+        p22 = f[7] + Q[q, 2, 2]
+        p33 = f[9] + Q[q, 3, 3]
+        p01 = f[1] + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
+        p02 = f[2] + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
+        p03 = f[3] + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0])
+        p12 = f[5] + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
+        p13 = f[6] + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1])
+        p23 = f[8] + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2])
         if missing:  # no measurement: the prior is the posterior
             write_update(x_out[t, j], P_out[t, j], (x0, x1, x2, x3, p00, p01, p02, p03, p11,
                                                      p12, p13, p22, p23, p33))

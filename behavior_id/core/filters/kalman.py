@@ -27,6 +27,29 @@ from behavior_id.core.models.motion_model import (
 LOG_2PI = math.log(2.0 * math.pi)
 
 
+@njit(inline="always")
+def transported_covariance(p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, a, b, c, d, e, dt):
+    """``F P F'`` for ``F = [[1, T, 0, 0], [0, e, 0, 0], [0, 0, 1, T], [a, b, c, d]]``, in scalars.
+
+    ``P`` and the result by their upper triangles (``00 01 02 03 11 12 13 22 23 33``). Inlined
+    into every predict (the unfused, fused and soa kernels), so all compute the same
+    operations in the same order; each adds ``Q`` to the terms returned.
+    """
+    # M = F P
+    m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
+    m10, m11, m12, m13 = e * p01, e * p11, e * p12, e * p13
+    m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
+    m30 = a * p00 + b * p01 + c * p02 + d * p03
+    m31 = a * p01 + b * p11 + c * p12 + d * p13
+    m32 = a * p02 + b * p12 + c * p22 + d * p23
+    m33 = a * p03 + b * p13 + c * p23 + d * p33
+    # M F'
+    return (m00 + dt * m01, e * m01, m02 + dt * m03, a * m00 + b * m01 + c * m02 + d * m03,
+            e * m11, m12 + dt * m13, a * m10 + b * m11 + c * m12 + d * m13,
+            m22 + dt * m23, a * m20 + b * m21 + c * m22 + d * m23,
+            a * m30 + b * m31 + c * m32 + d * m33)
+
+
 # Each kernel holds its equations in its own loop body over the N filters. Calling a compiled
 # per-filter function with array arguments instead cost reference-count updates per call, which
 # made a step 2.5 to 3 times slower.
@@ -68,33 +91,24 @@ def predict_kernel(x, P, p, Q, dt, x_out, P_out):
         p00, p01, p02, p03 = P[i, 0, 0], P[i, 0, 1], P[i, 0, 2], P[i, 0, 3]
         p11, p12, p13 = P[i, 1, 1], P[i, 1, 2], P[i, 1, 3]
         p22, p23, p33 = P[i, 2, 2], P[i, 2, 3], P[i, 3, 3]
-        # M = F P
-        m00, m01, m02, m03 = p00 + dt * p01, p01 + dt * p11, p02 + dt * p12, p03 + dt * p13
-        m10, m11, m12, m13 = e * p01, e * p11, e * p12, e * p13
-        m20, m21, m22, m23 = p02 + dt * p03, p12 + dt * p13, p22 + dt * p23, p23 + dt * p33
-        m30 = a * p00 + b * p01 + c * p02 + d * p03
-        m31 = a * p01 + b * p11 + c * p12 + d * p13
-        m32 = a * p02 + b * p12 + c * p22 + d * p23
-        m33 = a * p03 + b * p13 + c * p23 + d * p33
-        # P- = M F' + Q (upper triangle, mirrored)
-        P_out[i, 0, 0] = m00 + dt * m01 + Q[q, 0, 0]
-        P_out[i, 1, 1] = e * m11 + Q[q, 1, 1]
-        P_out[i, 2, 2] = m22 + dt * m23 + Q[q, 2, 2]
-        P_out[i, 3, 3] = a * m30 + b * m31 + c * m32 + d * m33 + Q[q, 3, 3]
-        P_out[i, 0, 1] = P_out[i, 1, 0] = e * m01 + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
-        P_out[i, 0, 2] = P_out[i, 2, 0] = m02 + dt * m03 + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
-        P_out[i, 0, 3] = P_out[i, 3, 0] = (a * m00 + b * m01 + c * m02 + d * m03
-                                           + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0]))
-        P_out[i, 1, 2] = P_out[i, 2, 1] = m12 + dt * m13 + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
-        P_out[i, 1, 3] = P_out[i, 3, 1] = (a * m10 + b * m11 + c * m12 + d * m13
-                                           + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1]))
-        P_out[i, 2, 3] = P_out[i, 3, 2] = (a * m20 + b * m21 + c * m22 + d * m23
-                                           + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2]))
+        f = transported_covariance(p00, p01, p02, p03, p11, p12, p13, p22, p23, p33, a, b, c, d,
+                                   e, dt)
+        # P- = F P F' + Q (upper triangle, mirrored)
+        P_out[i, 0, 0] = f[0] + Q[q, 0, 0]
+        P_out[i, 1, 1] = f[4] + Q[q, 1, 1]
+        P_out[i, 2, 2] = f[7] + Q[q, 2, 2]
+        P_out[i, 3, 3] = f[9] + Q[q, 3, 3]
+        P_out[i, 0, 1] = P_out[i, 1, 0] = f[1] + 0.5 * (Q[q, 0, 1] + Q[q, 1, 0])
+        P_out[i, 0, 2] = P_out[i, 2, 0] = f[2] + 0.5 * (Q[q, 0, 2] + Q[q, 2, 0])
+        P_out[i, 0, 3] = P_out[i, 3, 0] = f[3] + 0.5 * (Q[q, 0, 3] + Q[q, 3, 0])
+        P_out[i, 1, 2] = P_out[i, 2, 1] = f[5] + 0.5 * (Q[q, 1, 2] + Q[q, 2, 1])
+        P_out[i, 1, 3] = P_out[i, 3, 1] = f[6] + 0.5 * (Q[q, 1, 3] + Q[q, 3, 1])
+        P_out[i, 2, 3] = P_out[i, 3, 2] = f[8] + 0.5 * (Q[q, 2, 3] + Q[q, 3, 2])
 
 
 @njit(inline="always")
 def joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33,
-                  r00, r01, r11, e0, e1):
+                  r00, r01, r11, e0, e1, log_det=True):
     """One filter's update by a position measurement with innovation ``(e0, e1)``, in scalars.
 
     ``P-`` is given by its upper triangle, ``R`` symmetric. Inlined into the kernels that call
@@ -103,7 +117,8 @@ def joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p
 
     Returns:
         ``x+`` (4 values), the upper triangle of ``P+`` (``00 01 02 03 11 12 13 22 23 33``),
-        the Mahalanobis distance ``e' E^-1 e`` and ``log det E``.
+        the Mahalanobis distance ``e' E^-1 e`` and ``log det E`` (``det E`` with
+        ``log_det=False``: a caller that vectorises takes the ``log`` in a loop of its own).
     """
     s00, s01, s11 = p00 + r00, p02 + r01, p22 + r11  # E = H P- H' + R
     det = s00 * s11 - s01 * s01
@@ -151,7 +166,7 @@ def joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p
             g22 - g20 * k20 - g22 * k21 + k20 * c20 + k21 * c21,
             g23 - g20 * k30 - g22 * k31 + k20 * c30 + k21 * c31,
             g33 - g30 * k30 - g32 * k31 + k30 * c30 + k31 * c31,
-            m, math.log(det))
+            m, math.log(det) if log_det else det)
 
 
 @njit(inline="always")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from behavior_id.core import argument_checks as check
+from behavior_id.core.filters import soa_step as soa
 from behavior_id.core.filters.fused_step import bank_step, bank_step_parallel
 from behavior_id.core.filters.kalman import predict_kernel, update_kernel
 from behavior_id.core.filters.mixture import combine_kernel, log_weights_kernel
@@ -63,14 +64,24 @@ def _reject_bad_rows(z: np.ndarray) -> None:
                          f"got {check.show(z[bad])}")
 
 
-#: Whether a new bank steps with the fused pass (:mod:`.fused_step`) or with the four unfused
-#: kernels. Off by default for now: the fused combination takes its weights from numba's
-#: ``exp`` where the unfused one calls ``np.exp``, which moves the combined ``x`` and ``P`` in
-#: their last bit; the traffic runs' ``risk_events.csv`` writes some float columns at full
-#: precision, so the committed highway-env tables would no longer rerun byte for byte. Every
-#: decision (weights, detection times) is bit-identical. A bank's ``fused`` attribute switches
-#: it (``behavior-id benchmark`` times both).
-FUSED = False
+#: The kernels a bank steps with:
+#:
+#: * ``"unfused"``: four kernels over the whole bank (predict, update, weights, combine), the
+#:   reference the others are tested against;
+#: * ``"fused"``: one compiled pass per track (:mod:`.fused_step`), the same weights bit for
+#:   bit, the combined ``x`` and ``P`` within the last bit;
+#: * ``"soa"``: the structure-of-arrays step (:mod:`.soa_step`), within a relative 1e-10.
+KERNELS = ("unfused", "fused", "soa")
+#: The kernel a new bank starts with (its ``kernel`` attribute switches it). ``"unfused"`` for
+#: now: the faster kernels move the combined estimate in its last bits, and the traffic runs'
+#: ``risk_events.csv`` writes some float columns at full precision, so the committed
+#: highway-env tables would no longer rerun byte for byte (the soa kernel moves the weights
+#: in their last bits too).
+KERNEL = "unfused"
+#: Tracks from which the soa kernel runs its loops over all tracks (:func:`.soa_step.
+#: soa_step_parallel`, vectorised, on numba's threads); below it the serial kernel, which
+#: launches no threads. Measured by ``behavior-id benchmark`` (``soa_crossover.csv``).
+SOA_PARALLEL_TRACKS = 1000
 
 class MMAEBank:
     """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
@@ -87,9 +98,9 @@ class MMAEBank:
         n_tracks: Number of tracks (0 or more) when ``x0`` and ``P0`` are given for one track.
 
     Attributes:
-        fused: Step with the fused compiled pass (:mod:`.fused_step`, threads above
-            :data:`PARALLEL_TRACKS` tracks) instead of the four unfused kernels; starts as
-            :data:`FUSED`. Both give the same weights bit for bit.
+        kernel: The kernels :meth:`step` runs, one of :data:`KERNELS`; starts as
+            :data:`KERNEL`. Threads from :data:`PARALLEL_TRACKS` tracks (``"fused"``) or
+            :data:`SOA_PARALLEL_TRACKS` (``"soa"``) on.
 
     Raises:
         ValueError: On a wrong shape, a non-finite value, a non-symmetric or non-PSD covariance
@@ -146,8 +157,61 @@ class MMAEBank:
             log_w=np.full((n, m), -np.log(m)),
         )
         self._log_lik, self._nis = np.empty((0, m)), np.empty((0, m))
-        self.fused = FUSED  # the fused pass, or the unfused reference kernels
+        self.kernel = KERNEL
         self._refresh_buffers(np.zeros(n, dtype=bool))
+
+    # -- storage: the array-of-structures fields, or the soa kernel's buffer ------------------
+    #
+    # After a step with the soa kernel the bank lives in its buffer (:mod:`.soa_step`), and
+    # the readers below take views of it. Anything that changes the bank otherwise (tracks
+    # added or dropped, weights set, IMM's mixing) first writes the buffer back into the
+    # fields (:meth:`_flush`); the next soa step builds a buffer from them again.
+
+    _buf: np.ndarray | None = None
+    _tp_of: np.ndarray | None = None
+    _constants_of: tuple | None = None
+
+    @property
+    def state(self) -> BankState:
+        """Per-model filter state (a copy of the covariances after a soa step)."""
+        self._flush()
+        return self._state
+
+    @state.setter
+    def state(self, value: BankState) -> None:
+        self._flush()
+        self._state = value
+
+    def _flush(self) -> None:
+        """Write the soa kernel's buffer back into the fields, and drop it."""
+        buf = self._buf
+        if buf is None:
+            return
+        m = len(self.models)
+        self._buf = None
+        self._state = BankState(x=np.ascontiguousarray(soa.model_x(buf, m)),
+                                P=soa.model_P(buf, m),
+                                log_w=np.ascontiguousarray(soa.track_rows(buf, "log_w", m)))
+        self._log_lik = np.ascontiguousarray(soa.track_rows(buf, "log_lik", m))
+        self._nis = np.ascontiguousarray(soa.track_rows(buf, "nis", m))
+
+    def _soa_view(self, name: str) -> np.ndarray:
+        """A read-only view of the buffer (``model_P``: a read-only copy), made once per step.
+
+        The combined ``x`` and ``P`` are not in the buffer: the kernel writes them into arrays
+        of their own, read as the unfused step's are.
+        """
+        views = self._views
+        view = views.get(name)
+        if view is None:
+            buf, m = self._buf, len(self.models)
+            if name == "model_P":
+                view = soa.model_P(buf, m)
+            else:
+                view = (soa.model_x(buf, m) if name == "model_x" else
+                        soa.track_rows(buf, name, m))
+            views[name] = view = _readonly(view)
+        return view
 
     # -- stepping -------------------------------------------------------------------------------
 
@@ -167,12 +231,46 @@ class MMAEBank:
             z = check.float_array("z", z, [(n, 2)])
         if n == 0:
             return
-        if self.fused:
+        kernel = self.kernel
+        if kernel == "soa":
+            self._step_soa(z)  # checks z's rows in its pass
+            return
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}; got {kernel!r}")
+        self._flush()
+        if kernel == "fused":
             self._step_fused(z)  # checks z's rows in its pass
             return
         if not np.isfinite(z).all():  # the detailed check only when something is off
             _reject_bad_rows(z)
         self._step_unfused(z)
+
+    def _step_soa(self, z: np.ndarray) -> None:
+        """The step on the structure-of-arrays buffer (:mod:`.soa_step`).
+
+        One new buffer per step, written whole by the kernel: an array read from the bank
+        before a step keeps its values, and the step allocates one array.
+        """
+        src = self._buf
+        if src is None:  # from the fields: the first soa step, or after a change
+            s = self._state
+            src = soa.to_buffer(s.x, s.P, s.log_w, self._log_lik, self._nis)
+        if self._tp_of is not self._params:  # parameters re-anchored or tracks changed
+            self._tp, self._tp_of = soa.track_parameters(self._params), self._params
+        of = self._constants_of  # the step's constants, made again if one was replaced
+        if (of is None or of[0] is not self.Q or of[1] is not self.R or of[2] != self.dt
+                or of[3] != self.weight_floor):
+            self._constants = soa.constants(self._base_params, self.Q, self.R, self.dt,
+                                            self.weight_floor)
+            self._constants_of = (self.Q, self.R, self.dt, self.weight_floor)
+        n = src.shape[1]
+        dst, x_mix, P_mix = np.empty(src.shape), np.empty((n, 4)), np.empty((n, 4, 4))
+        kernel = soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS else soa.soa_step
+        if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z):
+            _reject_bad_rows(z)  # before anything is kept
+        self._buf = dst
+        self._x_mix, self._P_mix = x_mix, P_mix
+        self._views: dict[str, np.ndarray] = {}
 
     def _step_fused(self, z: np.ndarray) -> None:
         """The step as one compiled pass over the tracks (:mod:`.fused_step`).
@@ -229,6 +327,7 @@ class MMAEBank:
         Raises:
             ValueError: On a wrong shape, a non-finite state or an invalid covariance.
         """
+        self._flush()
         x0 = check.finite("x0", check.float_array("x0", x0, [(-1, 4)]))
         k, m = x0.shape[0], self.n_models
         P0 = check.covariance("P0", check.float_array("P0", P0, [(4, 4), (k, 4, 4)]))
@@ -253,6 +352,7 @@ class MMAEBank:
         Raises:
             ValueError: If the mask has the wrong shape or type.
         """
+        self._flush()
         keep = np.asarray(keep)
         if keep.shape != (self.n_tracks,) or keep.dtype != bool:
             raise ValueError(f"keep must be a boolean mask of shape ({self.n_tracks},); "
@@ -274,6 +374,7 @@ class MMAEBank:
             old: Mask over the current tracks of those whose last log-likelihood and NIS are
                 kept; the others (new tracks) get NaN.
         """
+        self._flush()
         n, m = self.n_tracks, self.n_models
         log_lik, nis = np.full((n, m), np.nan), np.full((n, m), np.nan)
         log_lik[old], nis[old] = self._log_lik, self._nis
@@ -328,6 +429,7 @@ class MMAEBank:
         Raises:
             ValueError: If the shape is wrong, a value is NaN or a row does not sum to one.
         """
+        self._flush()
         log_w = check.float_array("log_w", log_w, [(self.n_tracks, self.n_models)])
         total = np.exp(log_w).sum(axis=1)
         if np.isnan(log_w).any() or not np.allclose(total, 1.0, rtol=0, atol=1e-9):
@@ -350,6 +452,7 @@ class MMAEBank:
         Raises:
             ValueError: If the shape is wrong.
         """
+        self._flush()
         mask = np.asarray(mask)
         if mask.shape != (self.n_tracks, self.n_models) or mask.dtype != bool:
             raise ValueError(f"mask must be boolean of shape ({self.n_tracks}, "
@@ -373,7 +476,9 @@ class MMAEBank:
     @property
     def n_tracks(self) -> int:
         """Number of tracks n."""
-        return self.state.log_w.shape[0]
+        if self._buf is not None:
+            return self._buf.shape[1]
+        return self._state.log_w.shape[0]
 
     @property
     def n_models(self) -> int:
@@ -388,7 +493,7 @@ class MMAEBank:
     @property
     def weights(self) -> np.ndarray:
         """Model weights ``(n, M)``, in the order of ``models``."""
-        return np.exp(self.state.log_w)
+        return np.exp(self.log_weights)
 
     @property
     def maneuver_weights(self) -> np.ndarray:
@@ -410,26 +515,36 @@ class MMAEBank:
     @property
     def log_weights(self) -> np.ndarray:
         """Model log-weights ``(n, M)``."""
-        return _readonly(self.state.log_w)
+        if self._buf is not None:
+            return self._soa_view("log_w")
+        return _readonly(self._state.log_w)
 
     @property
     def model_x(self) -> np.ndarray:
         """Per-model state estimates ``(n, M, 4)``."""
-        return _readonly(self.state.x)
+        if self._buf is not None:
+            return self._soa_view("model_x")
+        return _readonly(self._state.x)
 
     @property
     def model_P(self) -> np.ndarray:
         """Per-model covariances ``(n, M, 4, 4)``."""
-        return _readonly(self.state.P)
+        if self._buf is not None:
+            return self._soa_view("model_P")
+        return _readonly(self._state.P)
 
     @property
     def log_likelihood(self) -> np.ndarray:
         """Per-model measurement log-likelihoods ``(n, M)`` of the last step (NaN if none)."""
+        if self._buf is not None:
+            return self._soa_view("log_lik")
         return _readonly(self._log_lik)
 
     @property
     def nis(self) -> np.ndarray:
         """Per-model normalised innovation squared ``(n, M)`` of the last step (NaN if none)."""
+        if self._buf is not None:
+            return self._soa_view("nis")
         return _readonly(self._nis)
 
     @property
