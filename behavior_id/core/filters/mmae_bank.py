@@ -264,6 +264,9 @@ class MMAEBank:
                                             self.weight_floor)
             self._constants_of = (self.Q, self.R, self.dt, self.weight_floor)
         n = src.shape[1]
+        # one compiled specialisation: a strided z (a column of a longer array) made
+        # contiguous, not compiled for (a kernel of this size compiles for tens of seconds)
+        z = z if z.flags.c_contiguous else np.ascontiguousarray(z)
         dst, x_mix, P_mix = np.empty(src.shape), np.empty((n, 4)), np.empty((n, 4, 4))
         kernel = soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS else soa.soa_step
         if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z):
