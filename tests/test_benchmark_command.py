@@ -24,6 +24,7 @@ def test_peak_memory_sees_an_allocation_in_a_fresh_process():
 
 def test_benchmark_writes_both_tables(tmp_path):
     assert main(["benchmark", "--sizes", "1", "3", "--steps", "2", "--filterpy-tracks", "2",
+                 "--crossover-sizes", "1", "4",
                  "--observer-vehicles", "10", "--observer-steps", "2", "--sweep-cells", "2",
                  "--replay-tracks", "20", "--sumo-vehicles", "10", "--sumo-seconds", "2",
                  "--out", str(tmp_path)]) == 0
@@ -41,7 +42,7 @@ def test_benchmark_writes_both_tables(tmp_path):
                                    bank[f"{kernel}_vehicle_steps_per_s"]
                                    / bank["unfused_vehicle_steps_per_s"], rtol=1e-3)
     crossover = pd.read_csv(tmp_path / "soa_crossover.csv")
-    assert list(crossover["n_tracks"]) == [1, 4, 16, 64, 256, 1024, 4096]
+    assert list(crossover["n_tracks"]) == [1, 4]
     np.testing.assert_allclose(crossover["threaded_over_serial"],
                                crossover["threaded_vehicle_steps_per_s"]
                                / crossover["serial_vehicle_steps_per_s"], rtol=1e-3, atol=1e-4)

@@ -13,9 +13,9 @@ from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.tracking.bank_recipes import maneuver_models
 
 
-@pytest.fixture(autouse=True, params=mmae_bank.KERNELS)
+@pytest.fixture(autouse=True, params=["unfused", "soa"])
 def kernel(request, monkeypatch):
-    """Every test of this module on each of the bank's kernels (a new bank's default)."""
+    """Every test of this module on the default kernel and on soa (fused: test_bank_kernels)."""
     monkeypatch.setattr(mmae_bank, "KERNEL", request.param)
     return request.param
 

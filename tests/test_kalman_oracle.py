@@ -15,9 +15,9 @@ from behavior_id.core.models.lane_change import SinusoidalLaneChange
 from behavior_id.core.truth.synthetic_truth import measure, simulate
 
 
-@pytest.fixture(autouse=True, params=mmae_bank.KERNELS)
+@pytest.fixture(autouse=True, params=["unfused", "soa"])
 def kernel(request, monkeypatch):
-    """Every test of this module on each of the bank's kernels (a new bank's default)."""
+    """Every test of this module on the default kernel and on soa (fused: test_bank_kernels)."""
     monkeypatch.setattr(mmae_bank, "KERNEL", request.param)
     return request.param
 

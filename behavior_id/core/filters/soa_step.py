@@ -53,8 +53,7 @@ w_j``.
 The numbers are not bit for bit those of the unfused kernels: the weights are normalised by
 one division instead of a second ``exp``, the floor is applied in linear space, and the
 sinusoid's transition takes ``sin((pi / L) u)`` where the unfused one takes ``sin(pi u / L)``.
-The tests compare the two at a relative 1e-10, and run the filterpy oracle tests on every
-kernel.
+The tests compare the two at a relative 1e-10, and run the filterpy oracle tests on both.
 
 The state is read from one buffer and written to another, never in place, so a step needs no
 scratch for the priors and an array read from the bank before a step keeps its values.
