@@ -106,7 +106,6 @@ def rows(m: int) -> int:
 
 #: Index of each of the 16 entries of a 4 x 4 symmetric matrix in its upper triangle.
 UPPER = np.array([[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]])
-UPPER_FLAT = UPPER.reshape(-1).copy()
 _IU = np.triu_indices(4)
 
 
