@@ -446,3 +446,16 @@ def test_config_error_is_raised_for_a_setting_not_in_the_scenario(tmp_path):
                                                       "settings = ['glacial']")))
     with pytest.raises(ConfigError, match="no setting 'glacial' \\(known: \\['realistic'\\]\\)"):
         sweep.cells(study, tmp_path, progress=False)
+
+
+def test_the_cell_keys_hash_every_source_file_of_the_package():
+    """A change anywhere in the package (a model, the planner) starts its cells afresh.
+
+    The keys once hashed only ``runtime/``, the folder ``cell_pool`` sits in, so an edited
+    model reused the cells of the model before it.
+    """
+    package = ROOT / "behavior_id"
+    hashed = {path.relative_to(package).as_posix() for path in cell_pool.source_files()}
+    assert hashed == {path.relative_to(package).as_posix() for path in package.rglob("*.py")}
+    assert {"core/filters/kalman.py", "core/risk/risk_aware_planner.py",
+            "studies/planning.py", "adapters/highway/planner_env.py"} <= hashed

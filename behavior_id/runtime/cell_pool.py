@@ -62,11 +62,21 @@ class CellsInterrupted(KeyboardInterrupt):
         self.kept, self.total, self.store = kept, total, store
 
 
+#: The package's folder (``behavior_id/``), every ``.py`` file under which is keyed.
+PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def source_files() -> list[Path]:
+    """Every ``.py`` file of the package in a fixed order: what :func:`code_version` hashes."""
+    return sorted(PACKAGE.rglob("*.py"))
+
+
 @functools.lru_cache(maxsize=1)
 def code_version() -> str:
-    """A hash of the package's sources and of its libraries' versions."""
+    """A hash of the package's sources (each with its path) and its libraries' versions."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parent.rglob("*.py")):
+    for path in source_files():
+        digest.update(path.relative_to(PACKAGE).as_posix().encode())
         digest.update(path.read_bytes())
     for package in KEYED_LIBRARIES:
         digest.update(f"{package}={metadata.version(package)}".encode())
