@@ -235,24 +235,28 @@ def _predict_update(src, dst, c, z, j, m, o, t, a, b, cc, d, x3, det, i):
 
 
 @njit(inline="always")
-def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs):
+def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
     """Model ``j`` of tracks ``t0 .. t0 + nb``: predict, update and log-likelihood.
 
-    Loops of three kinds: the arguments of a sinusoid's ``sin`` and ``cos``, the calls, and
-    the filters, with the lateral row from them or, for a linear model, in closed form.
+    Loops of their own: the arguments of a sinusoid's ``sin`` and ``cos``, the calls, and the
+    lateral row of F and ``vy-`` per track (``lateral`` ``(3, nb)``: its entries in columns
+    ``x`` and ``vx``, and ``vy-``; a linear model's entries in columns ``y`` and ``vy`` are
+    the same for every track). Then one loop of filters: :func:`_predict_update` is inlined
+    once per block kernel, which keeps numba's compile time down.
     """
     kind, lt, k, o = _model(c, j)
     dt, length, ky, kv = c[0], c[o + 1], c[o + 2], c[o + 3]
     xr = 4 * j
+    g = lt * dt  # a linear model: vy- = vy + T (k_y (y_t - y) - k_v (vy - g vx) + b vx^2)
     if kind == 0:
-        g = lt * dt  # vy- = vy + T (k_y (y_t - y) - k_v (vy - g vx) + b vx^2); lt = 0: vy
-        for i in range(nb):
+        for i in range(nb):  # lt = 0 (constant velocity): vy- = vy
             t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
             vx, py, vy = src[xr + 1, t], src[xr + 2, t], src[xr + 3, t]
             amp, start, slope, bend = tp[j, 0, t], tp[j, 1, t], tp[j, 2, t], tp[j, 3, t]
-            x3 = vy + g * (ky * (start + amp - py) - kv * (vy - slope * vx) + bend * vx * vx)
-            _predict_update(src, dst, c, z, j, m, o, t, 0.0, g * (kv * slope + 2.0 * bend * vx),
-                            -g * ky, 1.0 - g * kv, x3, det, i)
+            lateral[0, i] = 0.0
+            lateral[1, i] = g * (kv * slope + 2.0 * bend * vx)
+            lateral[2, i] = vy + g * (ky * (start + amp - py) - kv * (vy - slope * vx)
+                                      + bend * vx * vx)
     else:
         for i in range(nb):  # theta = (pi / L) (x- - start); the printed entries' phase at x
             t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
@@ -276,9 +280,15 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs):
                 ha = 0.5 * (-abs(amp) if kind == 3 else amp) * k
                 a = ha * k * vx * cs[i]
                 b = ha * cs[i]
-            _predict_update(src, dst, c, z, j, m, o, t, a if inside else 0.0,
-                            b if inside else 0.0, 0.0, 0.0,
-                            half * vx * sn[i] if inside else 0.0, det, i)
+            lateral[0, i] = a if inside else 0.0
+            lateral[1, i] = b if inside else 0.0
+            lateral[2, i] = half * vx * sn[i] if inside else 0.0
+    cc = -g * ky if kind == 0 else 0.0
+    d = 1.0 - g * kv if kind == 0 else 0.0
+    for i in range(nb):
+        t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
+        _predict_update(src, dst, c, z, j, m, o, t, lateral[0, i], lateral[1, i], cc, d,
+                        lateral[2, i], det, i)
     lr, nr = 15 * m + j, 16 * m + j
     for i in range(nb):  # log L = -(e' E^-1 e + log det E + 2 log 2 pi) / 2
         t = np.uint64(t0 + i)
@@ -373,11 +383,13 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, w, top, keep, total):
             P_mix[t, s, r] = top[i]
 
 
-@njit(inline="always")
+@njit(cache=True)
 def _block(src, dst, x_mix, P_mix, tp, c, z, t0, nb):
     """Tracks ``t0 .. t0 + nb``: every model's filters, then weights and combination.
 
-    Returns the number of rows of ``z`` that are neither finite nor all NaN.
+    Returns the number of rows of ``z`` that are neither finite nor all NaN. Compiled once and
+    called by both :func:`soa_step` and :func:`soa_step_parallel` (a call per block of
+    :data:`BLOCK` tracks costs nothing measurable), rather than inlined into each.
     """
     m = (c.shape[0] - HEADER) // MODEL_CONSTANTS
     bad = 0
@@ -385,9 +397,9 @@ def _block(src, dst, x_mix, P_mix, tp, c, z, t0, nb):
         z0, z1 = z[t0 + i, 0], z[t0 + i, 1]
         bad += 1 if (((z0 != z0) != (z1 != z1)) | (abs(z0) == math.inf)
                      | (abs(z1) == math.inf)) else 0
-    det, sn, cs = np.empty(nb), np.empty(nb), np.empty(nb)
+    det, sn, cs, lateral = np.empty(nb), np.empty(nb), np.empty(nb), np.empty((3, nb))
     for j in range(m):
-        _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs)
+        _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral)
     _mix(src, dst, x_mix, P_mix, c, m, t0, nb, np.empty((4, nb)), np.empty((m, nb)), det,
          sn, cs)
     return bad
