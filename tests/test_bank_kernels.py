@@ -7,6 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import helpers
 import numpy as np
+import pandas as pd
 import pytest
 
 import behavior_id.core.filters.mmae_bank as mmae_bank
@@ -166,6 +167,27 @@ def test_an_array_kept_from_a_step_keeps_its_values(kernel):
         bank.step(np.ones((20, 2)))
     for key in KEYS:
         np.testing.assert_array_equal(kept[key], copies[key], err_msg=key)
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_the_soa_kernel_writes_over_only_what_nobody_kept(key):
+    """Double buffering: with nothing kept, two buffers alternate; one array kept (the
+    others not, so they are written over) keeps its values, as does a DataFrame on it."""
+    bank = random_bank(np.random.default_rng(0), 20, 0.0, kernel="soa")
+    bank.step(np.zeros((20, 2)))
+    buffers = []
+    for _ in range(4):
+        bank.step(np.ones((20, 2)))
+        buffers.append(id(bank._buf))
+    assert buffers[0] == buffers[2] and buffers[1] == buffers[3] and buffers[0] != buffers[1]
+    kept = getattr(bank, key)
+    copy = np.array(kept)
+    frame = pd.DataFrame(kept.reshape(len(kept), -1))
+    framed = frame.to_numpy(copy=True)
+    for k in range(5):
+        bank.step(np.full((20, 2), 2.0 + k))
+    np.testing.assert_array_equal(kept, copy)
+    np.testing.assert_array_equal(frame.to_numpy(), framed)
 
 
 def step_threaded_bank(n: int, kernel: str) -> np.ndarray:

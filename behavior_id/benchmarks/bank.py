@@ -3,9 +3,10 @@
 One vehicle-step is one track advanced by all M filters (predict and update), the weight update
 and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
 on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
-timed as the best of several repeats. The batched IMM (:mod:`behavior_id.core.filters.imm`, its
-mixing in numpy before the same kernels) is timed in the same run, so MMAE's cost against
-IMM's is a ratio too.
+timed as the best of several repeats, each from a built bank after its first step
+(construction, compilation and the soa kernel's first conversion are not vehicle-steps). The
+batched IMM (:mod:`behavior_id.core.filters.imm`, its mixing in numpy before the same kernels)
+is timed in the same run, so MMAE's cost against IMM's is a ratio too.
 
 filterpy is an optional dependency (the ``bench`` and ``test`` extras); without it the
 benchmark stops at once with one line (exit code 2) that says how to install it.
@@ -120,10 +121,12 @@ class _LeanKF(_ModelKF):
 
 
 def _measurements(n: int, steps: int) -> np.ndarray:
+    """Noisy positions along the lane ``(steps, n, 2)``, each step's rows contiguous."""
     rng = np.random.default_rng(0)
     t = DT * np.arange(1, steps + 1)
     truth = np.stack([X0[0] + X0[1] * t, np.zeros_like(t)], axis=-1)
-    return truth + 0.05 * rng.standard_normal((n, steps, 2))
+    return np.ascontiguousarray((truth + 0.05 * rng.standard_normal((n, steps, 2)))
+                                .transpose(1, 0, 2))
 
 
 def _best_of(fn: Callable[[], None]) -> float:
@@ -165,17 +168,24 @@ def _threads(count: int, fn: Callable[[], float]) -> float:
 
 
 def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:
-    """Seconds for ``steps`` bank steps of ``n`` tracks, reading the combined x and P each step."""
-    z = _measurements(n, steps)
+    """Seconds for ``steps`` bank steps of ``n`` tracks, reading the combined x and P each step.
 
-    def run() -> None:
+    The best of :data:`REPEATS`, each on a new bank built and stepped once outside the timing:
+    its construction, the kernels' compilation and the soa kernel's first conversion to its
+    buffer are not vehicle-steps.
+    """
+    z = _measurements(n, steps + 1)
+    best = np.inf
+    for _ in range(REPEATS):
         bank = make(n)
-        for k in range(steps):
-            bank.step(z[:, k])
+        bank.step(z[0])
+        bank.x, bank.P  # noqa: B018
+        start = time.perf_counter()
+        for k in range(1, steps + 1):
+            bank.step(z[k])
             bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
-
-    make(n).step(z[:, 0])  # compile (the serial or the threaded kernel) outside the timing
-    return _best_of(run)
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
@@ -183,18 +193,20 @@ def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
 
     ``lean``: the filters' likelihood in closed form (:class:`_LeanKF`), not scipy's.
     """
-    z = _measurements(n, steps)
+    z = _measurements(n, steps + 1)
     kind = _LeanKF if lean else _ModelKF
-
-    def run() -> None:
+    best = np.inf
+    for _ in range(REPEATS):  # as the bank: built and stepped once outside the timing
         banks = [MMAEFilterBank([kind(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
                  for _ in range(n)]
-        for k in range(steps):
+        for k in range(steps + 1):
+            if k == 1:
+                start = time.perf_counter()
             for i, bank in enumerate(banks):
                 bank.predict()
-                bank.update(z[i, k])
-
-    return _best_of(run)
+                bank.update(z[k, i])
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def footprint(kind: str, n: int, steps: int) -> None:
@@ -209,7 +221,7 @@ def phase_shares(n: int, steps: int) -> dict[str, float]:
     """Share of an unfused bank step spent in each kernel, from timing them one by one."""
     m = len(MODELS)
     bank = MMAEBank(MODELS, DT, Q, R, X0, P0, n_tracks=n)
-    z = _measurements(n, 1)[:, 0]
+    z = _measurements(n, 1)[0]
     s = bank.state
     x, P = s.x.reshape(-1, 4), s.P.reshape(-1, 4, 4)
     params = np.ascontiguousarray(np.broadcast_to(np.stack([mm.params for mm in MODELS]),
@@ -306,7 +318,7 @@ def run_crossover(sizes: Sequence[int], steps: int, out_dir: str | Path) -> pd.D
     threads = numba.get_num_threads()
     for n in sizes:
         bank = _soa(n)
-        z = np.ascontiguousarray(_measurements(n, 1)[:, 0])
+        z = _measurements(n, 1)[0]
         bank.step(z)
         args = (bank._buf, np.empty_like(bank._buf), np.empty((n, 4)), np.empty((n, 4, 4)),
                 bank._tp, bank._constants, z)

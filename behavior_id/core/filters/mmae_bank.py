@@ -13,6 +13,7 @@ One :meth:`MMAEBank.step` serves every track and model with compiled loops over 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -52,6 +53,24 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     view = array.view()
     view.flags.writeable = False
     return view
+
+
+def _references(array: np.ndarray) -> int:
+    """CPython's count of references to ``array``, called with a local name of the caller."""
+    return sys.getrefcount(array)
+
+
+def _unshared_references() -> int:
+    """What :func:`_references` gives for an array that only one local name refers to.
+
+    Measured, not assumed, since how CPython counts a call's arguments differs by version.
+    """
+    array = np.empty(1)
+    return _references(array)
+
+
+#: :func:`_references` of an array only its caller's local name refers to.
+UNSHARED_REFERENCES = _unshared_references()
 
 
 def _reject_bad_rows(z: np.ndarray) -> None:
@@ -168,6 +187,9 @@ class MMAEBank:
     # fields (:meth:`_flush`); the next soa step builds a buffer from them again.
 
     _buf: np.ndarray | None = None
+    #: The buffer, combined x and combined P of the step before the last soa step: the next
+    #: soa step's outputs if nothing outside the bank refers to them (:func:`_references`).
+    _spare: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     _tp_of: np.ndarray | None = None
     _constants_of: tuple | None = None
 
@@ -188,7 +210,7 @@ class MMAEBank:
         if buf is None:
             return
         m = len(self.models)
-        self._buf = None
+        self._buf = self._spare = None
         self._state = BankState(x=np.ascontiguousarray(soa.model_x(buf, m)),
                                 P=soa.model_P(buf, m),
                                 log_w=np.ascontiguousarray(soa.track_rows(buf, "log_w", m)))
@@ -267,10 +289,23 @@ class MMAEBank:
         # one compiled specialisation: a strided z (a column of a longer array) made
         # contiguous, not compiled for (a kernel of this size compiles for tens of seconds)
         z = z if z.flags.c_contiguous else np.ascontiguousarray(z)
-        dst, x_mix, P_mix = np.empty(src.shape), np.empty((n, 4)), np.empty((n, 4, 4))
+        # double buffering: the outputs of the step before last are written over when nothing
+        # outside the bank still refers to them (a fresh array costs its page faults, ~0.3 ms
+        # per 4 MB); an array a user kept, or a view of it, keeps its values
+        spare, self._spare = self._spare, None
+        old_buf, old_x, old_P = spare if spare else (None, None, None)
+        del spare  # the locals are now the only references the bank holds
+        dst = (old_buf if old_buf is not None and old_buf.shape == src.shape
+               and _references(old_buf) == UNSHARED_REFERENCES else np.empty(src.shape))
+        x_mix = (old_x if old_x is not None and old_x.shape == (n, 4)
+                 and _references(old_x) == UNSHARED_REFERENCES else np.empty((n, 4)))
+        P_mix = (old_P if old_P is not None and old_P.shape == (n, 4, 4)
+                 and _references(old_P) == UNSHARED_REFERENCES else np.empty((n, 4, 4)))
+        del old_buf, old_x, old_P
         kernel = soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS else soa.soa_step
         if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z):
             _reject_bad_rows(z)  # before anything is kept
+        self._spare = (src, self._x_mix, self._P_mix)
         self._buf = dst
         self._x_mix, self._P_mix = x_mix, P_mix
         self._views: dict[str, np.ndarray] = {}
