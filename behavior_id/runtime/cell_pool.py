@@ -75,9 +75,9 @@ def source_files() -> list[Path]:
 def code_version() -> str:
     """A hash of the package's sources (each with its path) and its libraries' versions."""
     digest = hashlib.sha256()
-    for path in source_files():
-        digest.update(path.relative_to(PACKAGE).as_posix().encode())
-        digest.update(path.read_bytes())
+    for path in source_files():  # each part after its length: no two trees hash alike
+        for part in (path.relative_to(PACKAGE).as_posix().encode(), path.read_bytes()):
+            digest.update(len(part).to_bytes(8, "little") + part)
     for package in KEYED_LIBRARIES:
         digest.update(f"{package}={metadata.version(package)}".encode())
     return digest.hexdigest()

@@ -270,8 +270,9 @@ class MMAEBank:
     def _step_soa(self, z: np.ndarray) -> None:
         """The step on the structure-of-arrays buffer (:mod:`.soa_step`).
 
-        One new buffer per step, written whole by the kernel: an array read from the bank
-        before a step keeps its values, and the step allocates one array.
+        The kernel writes a whole new buffer and combined ``x`` and ``P``: those of the step
+        before last when nothing outside the bank refers to them any more, new arrays
+        otherwise, so an array read from the bank before a step keeps its values.
         """
         src = self._buf
         if src is None:  # from the fields: the first soa step, or after a change
