@@ -195,16 +195,19 @@ def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
     """
     z = _measurements(n, steps + 1)
     kind = _LeanKF if lean else _ModelKF
+    def step(banks: list[MMAEFilterBank], zk: np.ndarray) -> None:
+        for bank, zi in zip(banks, zk, strict=True):
+            bank.predict()
+            bank.update(zi)
+
     best = np.inf
     for _ in range(REPEATS):  # as the bank: built and stepped once outside the timing
         banks = [MMAEFilterBank([kind(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
                  for _ in range(n)]
-        for k in range(steps + 1):
-            if k == 1:
-                start = time.perf_counter()
-            for i, bank in enumerate(banks):
-                bank.predict()
-                bank.update(z[k, i])
+        step(banks, z[0])
+        start = time.perf_counter()
+        for k in range(1, steps + 1):
+            step(banks, z[k])
         best = min(best, time.perf_counter() - start)
     return best
 

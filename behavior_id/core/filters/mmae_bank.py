@@ -73,6 +73,20 @@ def _unshared_references() -> int:
 UNSHARED_REFERENCES = _unshared_references()
 
 
+def _reused(array: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+    """``array`` to be written over if only the caller's local refers to it; else a new one.
+
+    Reused only with ``shape``, and counted as :func:`_references` counts (one call deep).
+
+    A view (``bank.x``, ``bank.model_x``, a DataFrame on one) holds a reference to the array
+    it views, so an array a user kept is never reused.
+    """
+    if (array is not None and array.shape == shape
+            and sys.getrefcount(array) == UNSHARED_REFERENCES):
+        return array
+    return np.empty(shape)
+
+
 def _reject_bad_rows(z: np.ndarray) -> None:
     """Raise on the first row of ``z`` that is neither finite nor all NaN, if there is one."""
     missing = np.isnan(z)
@@ -188,7 +202,7 @@ class MMAEBank:
 
     _buf: np.ndarray | None = None
     #: The buffer, combined x and combined P of the step before the last soa step: the next
-    #: soa step's outputs if nothing outside the bank refers to them (:func:`_references`).
+    #: soa step's outputs if nothing outside the bank refers to them (:func:`_reused`).
     _spare: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     _tp_of: np.ndarray | None = None
     _constants_of: tuple | None = None
@@ -296,13 +310,8 @@ class MMAEBank:
         spare, self._spare = self._spare, None
         old_buf, old_x, old_P = spare if spare else (None, None, None)
         del spare  # the locals are now the only references the bank holds
-        dst = (old_buf if old_buf is not None and old_buf.shape == src.shape
-               and _references(old_buf) == UNSHARED_REFERENCES else np.empty(src.shape))
-        x_mix = (old_x if old_x is not None and old_x.shape == (n, 4)
-                 and _references(old_x) == UNSHARED_REFERENCES else np.empty((n, 4)))
-        P_mix = (old_P if old_P is not None and old_P.shape == (n, 4, 4)
-                 and _references(old_P) == UNSHARED_REFERENCES else np.empty((n, 4, 4)))
-        del old_buf, old_x, old_P
+        dst = _reused(old_buf, src.shape)
+        x_mix, P_mix = _reused(old_x, (n, 4)), _reused(old_P, (n, 4, 4))
         kernel = soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS else soa.soa_step
         if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z):
             _reject_bad_rows(z)  # before anything is kept
