@@ -147,3 +147,31 @@ def test_a_gated_prediction_gives_the_same_risk_as_a_full_one():
     with pytest.raises(ValueError, match="weights must have one row per vehicle"):
         assess(predict_bank(bank, SETTINGS.horizon, SETTINGS.step, near), others, history, ego,
                IDLE, cand, WIDTH, LANES, SETTINGS)
+
+
+def test_a_stiff_lane_change_under_way_sees_the_slower_vehicle_in_its_target_lane():
+    """``merge`` seed 74: the ego changing lanes towards a vehicle 24 m ahead, 5 m/s slower.
+
+    With merge's calibrated lane-change shape (k_y = 18.1 / s^2, k_v = 11.9 / s) the ego's
+    candidates were one Euler step of 0.25 s each, whose lateral position diverged (by 5600
+    over the horizon): the map showed no conflict for any action while the gap closed.
+    Going on (IDLE) and FASTER must conflict with it; braking to 20 m/s must not, and going
+    back to the origin lane must not either.
+    """
+    from behavior_id.core.risk.pair_risk import RiskAssessor
+    from behavior_id.core.roads.lane_map import LaneMap
+    from behavior_id.core.tracking.maneuver_bank import LaneChangeShape, ManeuverBankConfig
+
+    k_y, k_v = 18.14105051, 11.9470221
+    tracked = ManeuverBankConfig().build("lane_target", DT, LaneMap.straight([0.0, -4.0], WIDTH),
+                                         LaneChangeShape(stiffness=k_y, damping=k_v), 0.05)
+    assessor = RiskAssessor(RiskSettings(), WIDTH, np.array([0.0, -4.0]), k_y, k_v)
+    for k in range(20):  # the other keeps lane -4 at 21 m/s, 24 m ahead of the ego at the end
+        tracked.update(np.array([7]), np.array([[24.0 - 21.0 * DT * (19 - k), -4.0]]))
+    ego = np.array([0.0, 26.0, -0.8, -3.0])  # under way to the right, towards y = -4
+    targets = np.array([25.0, 25.0, 25.0, 30.0, 20.0])
+    risk = assessor.step(tracked.ids, tracked.bank, ego, IDLE, targets, -4.0)
+    conflict = risk.map_horizon != "none"
+    assert conflict[IDLE] and conflict[ACTIONS.index("FASTER")], risk.map_p_collision
+    assert not conflict[ACTIONS.index("LANE_LEFT")], risk.map_p_collision
+    assert not conflict[ACTIONS.index("SLOWER")], risk.map_p_collision

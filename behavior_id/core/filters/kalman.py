@@ -229,17 +229,28 @@ def update_kernel(x, P, z, R, x_out, P_out, log_lik, nis):
 
 
 @njit(cache=True)
-def propagate_kernel(x, P, p, Q, dt, means, covs):
-    """``H`` repeated EKF predicts of ``N`` filters (:func:`predict_kernel`), without updates.
+def propagate_kernel(x, P, p, Q, dt, substeps, means, covs):
+    """``H`` outputs of repeated EKF predicts of ``N`` filters (:func:`predict_kernel`).
+
+    Output ``t`` holds ``f`` applied ``(t + 1) substeps`` times, each a predict of ``dt``: an
+    output step of ``substeps dt``. The models' Euler steps are stable only for short steps
+    (``T k_v < 2`` for a lane-target model, about), so a prediction coarser than the filters'
+    sample time is made of sub-steps no longer than it, not of one long Euler step.
 
     Args:
-        x, P, p, Q, dt: As for :func:`predict_kernel`.
-        means, covs: Outputs (H, N, 4), (H, N, 4, 4): step ``t`` holds ``f`` applied ``t + 1``
-            times.
+        x, P, p, Q, dt: As for :func:`predict_kernel`; ``dt`` and ``Q`` are per sub-step.
+        substeps: Predicts per output, >= 1.
+        means, covs: Outputs (H, N, 4), (H, N, 4, 4).
     """
-    predict_kernel(x, P, p, Q, dt, means[0], covs[0])
-    for t in range(1, means.shape[0]):  # x = f(x), P = F P F' + Q
-        predict_kernel(means[t - 1], covs[t - 1], p, Q, dt, means[t], covs[t])
+    cur_x, cur_P = x.copy(), P.copy()  # the state after the last predict
+    nxt_x, nxt_P = np.empty_like(cur_x), np.empty_like(cur_P)
+    for t in range(means.shape[0]):
+        for _ in range(substeps - 1):  # x = f(x), P = F P F' + Q
+            predict_kernel(cur_x, cur_P, p, Q, dt, nxt_x, nxt_P)
+            cur_x, nxt_x, cur_P, nxt_P = nxt_x, cur_x, nxt_P, cur_P
+        predict_kernel(cur_x, cur_P, p, Q, dt, means[t], covs[t])
+        cur_x[:] = means[t]
+        cur_P[:] = covs[t]
 
 
 def flat_predict_inputs(x: np.ndarray, P: np.ndarray, params: np.ndarray, Q: np.ndarray

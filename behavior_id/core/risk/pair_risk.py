@@ -29,7 +29,12 @@ import numpy as np
 
 from behavior_id.core.argument_checks import positive_scalar
 from behavior_id.core.filters.mmae_bank import MMAEBank
-from behavior_id.core.filters.prediction import Prediction, predict_bank, predict_constant_velocity
+from behavior_id.core.filters.prediction import (
+    Prediction,
+    predict_bank,
+    predict_constant_velocity,
+    substeps_of,
+)
 from behavior_id.core.risk.risk_map import (
     EgoLimits,
     candidate_models,
@@ -376,9 +381,10 @@ class RiskAssessor:
             weights[:, 0] = 1.0
         # the ego knows its state; its candidates get the lane-keeping model's noise
         own_Q = bank.Q[0] if ego_Q is None else np.asarray(ego_Q, dtype=np.float64)
+        k = substeps_of(s.step, bank.dt)  # as the others' predictions: no step beyond dt
         candidates = predict_candidates(ego, 1e-4 * np.eye(4), models,
-                                        own_Q * (s.step / bank.dt), s.step,
-                                        len(prediction.times))
+                                        own_Q * (s.step / k / bank.dt), s.step,
+                                        len(prediction.times), k)
         if ego_targets is not None:
             candidates = (track_speed(candidates[0], prediction.times, ego[0], ego[1],
                                       ego_targets, s.limits.speed_time_constant),

@@ -89,13 +89,17 @@ def candidate_models(limits: EgoLimits, lane_width: float, centre: float, stiffn
 
 
 def predict_candidates(ego: np.ndarray, ego_cov: np.ndarray, models: list[LaneTarget],
-                       Q: np.ndarray, step: float, steps: int
+                       Q: np.ndarray, step: float, steps: int, substeps: int = 1
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Means ``(C, H, 4)`` and covariances ``(C, H, 4, 4)`` of the ego under each candidate."""
+    """Means ``(C, H, 4)`` and covariances ``(C, H, 4, 4)`` of the ego under each candidate.
+
+    ``Q`` is the process noise per sub-step, ``substeps`` the predicts per ``step``
+    (:func:`~behavior_id.core.filters.prediction.propagate`).
+    """
     params = np.stack([m.params for m in models])
     x = np.broadcast_to(np.asarray(ego, np.float64), (len(models), 4))
     P = np.broadcast_to(np.asarray(ego_cov, np.float64), (len(models), 4, 4))
-    return propagate(x, P, params, Q, step, steps)
+    return propagate(x, P, params, Q, step, steps, substeps)
 
 
 def track_speed(means: np.ndarray, times: np.ndarray, x0: float, v0: float,
