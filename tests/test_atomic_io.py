@@ -26,6 +26,14 @@ def test_csv_float_format_is_fixed(tmp_path):
     assert path.read_text() == "t\n0.3\n0.3333333333\n"
 
 
+def test_floats_held_as_objects_get_the_float_format_too(tmp_path):
+    """risk_events.csv's metrics came from rows of mixed types: an object column."""
+    frame = pd.DataFrame({"t": pd.Series([0.1 + 0.2, float("inf"), 1 / 3], dtype=object),
+                          "label": ["a", "b", "c"]})
+    path = write_csv(frame, tmp_path / "x.csv")
+    assert path.read_text() == "t,label\n0.3,a\ninf,b\n0.3333333333,c\n"
+
+
 def test_written_files_get_the_usual_permissions(tmp_path):
     import os
 

@@ -68,7 +68,12 @@ def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
 
     Returns:
         The destination path.
+
+    A column of numbers held as Python objects (a table built from rows of mixed types) is
+    written as numbers too: pandas' float format skips object columns, which then came out
+    at full precision.
     """
+    frame = frame.infer_objects()
     if len(frame) >= COMPILED_ROWS and all(
             pd.api.types.is_numeric_dtype(t) or pd.api.types.is_bool_dtype(t)
             or pd.api.types.is_object_dtype(t) or pd.api.types.is_string_dtype(t)
