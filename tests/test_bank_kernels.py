@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 import behavior_id.core.filters.mmae_bank as mmae_bank
+from behavior_id.core.filters import soa_step
 from behavior_id.core.filters.imm import IMMBank, transition_matrix
 from behavior_id.core.filters.mmae_bank import MMAEBank
 from behavior_id.core.models.constant_velocity import ConstantVelocity
@@ -75,11 +76,15 @@ RTOL = {"fused": 1e-12, "soa": 1e-10}
 
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("floor", [0.0, 1e-3])
-@pytest.mark.parametrize("kind", ["mmae", "imm"])
 @pytest.mark.parametrize("kernel", ["fused", "soa"])
-@pytest.mark.parametrize("n", [60, 1])
+@pytest.mark.parametrize(("kind", "n"), [("mmae", 600), ("mmae", 60), ("mmae", 1),
+                                         ("imm", 60), ("imm", 1)])
 def test_the_fast_steps_equal_the_unfused_kernels(seed, floor, kind, kernel, n, monkeypatch):
-    # 60 tracks: the soa kernel's loops over all tracks (vectorised); 1: its serial kernel
+    # 600 tracks: two soa blocks, in a buffer with padding columns (soa_step.columns); 60:
+    # one block, threaded; 1: the serial kernel. Not IMM at 600: over 40 steps its mixing
+    # amplifies the last bits of a few of the 600 tracks past 1e-10 (up to a relative 3e-9
+    # in model_P); the soa kernel before its vectorisation failed that case too (1.9e-10 in
+    # its first key). The blocks are the same as MMAE's.
     monkeypatch.setattr(mmae_bank, "SOA_PARALLEL_TRACKS", 10)
     rng = np.random.default_rng(seed)
     z = measurements(rng, n, 40)
@@ -209,3 +214,64 @@ def test_a_forked_worker_steps_threaded_banks_after_its_parent_did(kernel, monke
     with ProcessPoolExecutor(1, mp_context=context) as pool:
         got = pool.submit(step_threaded_bank, 50, kernel).result(timeout=120)
     np.testing.assert_array_equal(got, want)
+
+
+def test_the_series_sin_and_cos_match_libm_on_their_range():
+    """The soa step's vectorisable sin and cos (Taylor series about pi / 2) against numpy's."""
+    half, reach = np.pi / 2, soa_step.SERIES_RANGE
+    theta = np.concatenate([np.linspace(half - reach, half + reach, 100_001),
+                            [0.0, np.pi, half, np.nextafter(0.0, 1.0), -1e-300]])
+    sin, cos = soa_step.series_sin_cos(theta)
+    np.testing.assert_allclose(sin, np.sin(theta), rtol=0.0, atol=2e-15)
+    np.testing.assert_allclose(cos, np.cos(theta), rtol=0.0, atol=2e-15)
+
+
+def test_a_lane_change_outside_the_series_range_takes_libm():
+    """A short lane change at speed: the printed cos's phase at x lies below the series'
+    range (-(pi / L) vx T < pi / 2 - SERIES_RANGE), and the soa step still equals unfused."""
+    models = [ConstantVelocity(), SinusoidalLaneChange("left", 3.7, 4.0, 0.0,
+                                                       jacobian_form="printed")]
+    n = 8
+    x0 = np.tile([0.0, 40.0, 0.0, 0.0], (n, 1))
+    x0[:, 0] = np.linspace(-3.5, -1.0, n)  # x- - start = x + 4 m in [0, L]: in the window
+    banks = []
+    for kernel in ("unfused", "soa"):
+        bank = MMAEBank(models, DT, 1e-3 * np.eye(4), 1e-2 * np.eye(2), x0, 0.1 * np.eye(4))
+        bank.kernel = kernel
+        bank.step(x0[:, [0, 2]] + [4.0, 0.1])
+        banks.append(bank)
+    phase_at_x = np.pi / 4.0 * x0[:, 0]  # the printed entries' phase, (pi / L)(x - start)
+    assert (phase_at_x < np.pi / 2 - soa_step.SERIES_RANGE).sum() >= n // 2  # the case is real
+    for key in KEYS:
+        np.testing.assert_allclose(getattr(banks[1], key), getattr(banks[0], key),
+                                   rtol=1e-10, atol=1e-10, err_msg=key)
+
+
+@pytest.mark.parametrize("n", [64, 512, 1000, 1024, 4096, 10_000])
+def test_the_buffer_rows_start_in_different_cache_sets(n):
+    """Rows a multiple of 4 KiB apart share the L1 cache's sets; the padded row does not."""
+    columns = soa_step.columns(n)
+    assert n <= columns <= n + 24
+    assert (columns * 8) % 4096 != 0 and (columns // 8) % 2 == 1 and columns % 8 == 0
+
+
+def test_the_block_kernels_compile_to_vector_code():
+    """The generated assembly of one model's filters has packed (SIMD) double multiplies.
+
+    Compiled here afresh (a cached dispatcher keeps no assembly), with the same options.
+    """
+    import re
+
+    from numba import njit
+
+    bank = random_bank(np.random.default_rng(0), 40, 0.0, kernel="soa")
+    bank.step(np.zeros((40, 2)))
+    kernel = njit(error_model="numpy", pipeline_class=soa_step.NoAliasCompiler)(
+        soa_step._model_block.py_func)
+    nb, m = 40, bank.n_models
+    scratch = np.empty((6, nb))
+    buf = bank._buf
+    kernel(buf, np.empty_like(buf), bank._tp, bank._constants, np.zeros(2 * nb), 1, m, 0, nb,
+           scratch[0], scratch[1], scratch[2], scratch[3:6])
+    asm = "".join(kernel.inspect_asm().values())
+    assert re.search(r"\bv?mulpd\b", asm), "no packed double multiply in the model's loops"

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import get_num_threads
 
 from behavior_id.core import argument_checks as check
 from behavior_id.core.filters import soa_step as soa
@@ -51,7 +52,7 @@ class BankState:
 
 def _readonly(array: np.ndarray) -> np.ndarray:
     view = array.view()
-    view.flags.writeable = False
+    view.setflags(write=False)  # a third faster than ``view.flags.writeable = False``
     return view
 
 
@@ -87,6 +88,23 @@ def _reused(array: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
     return np.empty(shape)
 
 
+def _reused_viewed(array: np.ndarray | None, view: np.ndarray | None,
+                   shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``array`` and its read-only ``view``, to be written over if nothing else refers to them.
+
+    As :func:`_reused`, for an array the bank hands out through one read-only view of its
+    own (``bank.x``, ``bank.P`` after a soa step), made once per array rather than once per
+    read: the view's reference to its base is the one expected beyond the caller's local. A
+    user who kept the view, or made another view or a DataFrame of the array, adds one.
+    """
+    if (view is not None and view.base is array and array.shape == shape
+            and sys.getrefcount(view) == UNSHARED_REFERENCES
+            and sys.getrefcount(array) == UNSHARED_REFERENCES + 1):
+        return array, view
+    array = np.empty(shape)
+    return array, _readonly(array)
+
+
 def _reject_bad_rows(z: np.ndarray) -> None:
     """Raise on the first row of ``z`` that is neither finite nor all NaN, if there is one."""
     missing = np.isnan(z)
@@ -111,10 +129,13 @@ KERNELS = ("unfused", "fused", "soa")
 #: highway-env tables would no longer rerun byte for byte (the soa kernel moves the weights
 #: in their last bits too).
 KERNEL = "unfused"
-#: Tracks from which the soa kernel runs its loops over all tracks (:func:`.soa_step.
-#: soa_step_parallel`, vectorised, on numba's threads); below it the serial kernel, which
-#: launches no threads. Measured by ``behavior-id benchmark`` (``soa_crossover.csv``).
-SOA_PARALLEL_TRACKS = 1000
+#: Tracks from which the soa kernel splits its blocks over numba's threads (:func:`.soa_step.
+#: soa_step_parallel`); below it, or with one thread (``NUMBA_NUM_THREADS=1``,
+#: ``numba.set_num_threads(1)``), the serial kernel, which launches no threads: the threaded
+#: kernel on one thread ran ~10 % slower than the serial one. Measured by ``behavior-id
+#: benchmark`` (``soa_crossover.csv``: two threads ran 0.83-0.89 times the serial kernel at
+#: 1 024 tracks and 1.16 times at 2 048).
+SOA_PARALLEL_TRACKS = 2048
 
 class MMAEBank:
     """A bank of maneuver filters for ``n`` tracks (paper eqs 1-5).
@@ -203,7 +224,13 @@ class MMAEBank:
     _buf: np.ndarray | None = None
     #: The buffer, combined x and combined P of the step before the last soa step: the next
     #: soa step's outputs if nothing outside the bank refers to them (:func:`_reused`).
-    _spare: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    _spare: tuple[np.ndarray, ...] | None = None
+    #: Read-only views of the combined x and P of the last soa step (:func:`_reused_viewed`).
+    _x_view: np.ndarray | None = None
+    _P_view: np.ndarray | None = None
+    #: The soa kernel's scratch (:func:`.soa_step.new_scratch`), kept between steps.
+    _scratch: np.ndarray | None = None
+    _scratch_of: tuple[int, int] | None = None
     _tp_of: np.ndarray | None = None
     _constants_of: tuple | None = None
 
@@ -223,13 +250,13 @@ class MMAEBank:
         buf = self._buf
         if buf is None:
             return
-        m = len(self.models)
-        self._buf = self._spare = None
-        self._state = BankState(x=np.ascontiguousarray(soa.model_x(buf, m)),
-                                P=soa.model_P(buf, m),
-                                log_w=np.ascontiguousarray(soa.track_rows(buf, "log_w", m)))
-        self._log_lik = np.ascontiguousarray(soa.track_rows(buf, "log_lik", m))
-        self._nis = np.ascontiguousarray(soa.track_rows(buf, "nis", m))
+        m, n = len(self.models), self._x_mix.shape[0]
+        self._buf = self._spare = self._x_view = self._P_view = None
+        self._state = BankState(x=np.ascontiguousarray(soa.model_x(buf, m, n)),
+                                P=soa.model_P(buf, m, n),
+                                log_w=np.ascontiguousarray(soa.track_rows(buf, "log_w", m, n)))
+        self._log_lik = np.ascontiguousarray(soa.track_rows(buf, "log_lik", m, n))
+        self._nis = np.ascontiguousarray(soa.track_rows(buf, "nis", m, n))
 
     def _soa_view(self, name: str) -> np.ndarray:
         """A read-only view of the buffer (``model_P``: a read-only copy), made once per step.
@@ -240,12 +267,12 @@ class MMAEBank:
         views = self._views
         view = views.get(name)
         if view is None:
-            buf, m = self._buf, len(self.models)
+            buf, m, n = self._buf, len(self.models), self._x_mix.shape[0]
             if name == "model_P":
-                view = soa.model_P(buf, m)
+                view = soa.model_P(buf, m, n)
             else:
-                view = (soa.model_x(buf, m) if name == "model_x" else
-                        soa.track_rows(buf, name, m))
+                view = (soa.model_x(buf, m, n) if name == "model_x" else
+                        soa.track_rows(buf, name, m, n))
             views[name] = view = _readonly(view)
         return view
 
@@ -300,7 +327,7 @@ class MMAEBank:
             self._constants = soa.constants(self._base_params, self.Q, self.R, self.dt,
                                             self.weight_floor)
             self._constants_of = (self.Q, self.R, self.dt, self.weight_floor)
-        n = src.shape[1]
+        n = self.n_tracks
         # one compiled specialisation: a strided z (a column of a longer array) made
         # contiguous, not compiled for (a kernel of this size compiles for tens of seconds)
         z = z if z.flags.c_contiguous else np.ascontiguousarray(z)
@@ -308,16 +335,24 @@ class MMAEBank:
         # outside the bank still refers to them (a fresh array costs its page faults, ~0.3 ms
         # per 4 MB); an array a user kept, or a view of it, keeps its values
         spare, self._spare = self._spare, None
-        old_buf, old_x, old_P = spare if spare else (None, None, None)
+        old_buf, old_x, old_P, old_x_view, old_P_view = spare if spare else (None,) * 5
         del spare  # the locals are now the only references the bank holds
         dst = _reused(old_buf, src.shape)
-        x_mix, P_mix = _reused(old_x, (n, 4)), _reused(old_P, (n, 4, 4))
-        kernel = soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS else soa.soa_step
-        if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z):
+        x_mix, x_view = _reused_viewed(old_x, old_x_view, (n, 4))
+        P_mix, P_view = _reused_viewed(old_P, old_P_view, (n, 4, 4))
+        del old_x_view, old_P_view
+        scratch, key = self._scratch, (len(self.models), n)
+        if scratch is None or self._scratch_of != key:  # made once per bank size
+            scratch, self._scratch_of = soa.new_scratch(*key), key
+            self._scratch = scratch
+        kernel = (soa.soa_step_parallel if n >= SOA_PARALLEL_TRACKS and get_num_threads() > 1
+                  else soa.soa_step)
+        if kernel(src, dst, x_mix, P_mix, self._tp, self._constants, z, scratch):
             _reject_bad_rows(z)  # before anything is kept
-        self._spare = (src, self._x_mix, self._P_mix)
+        self._spare = (src, self._x_mix, self._P_mix, self._x_view, self._P_view)
         self._buf = dst
         self._x_mix, self._P_mix = x_mix, P_mix
+        self._x_view, self._P_view = x_view, P_view
         self._views: dict[str, np.ndarray] = {}
 
     def _step_fused(self, z: np.ndarray) -> None:
@@ -525,7 +560,7 @@ class MMAEBank:
     def n_tracks(self) -> int:
         """Number of tracks n."""
         if self._buf is not None:
-            return self._buf.shape[1]
+            return self._x_mix.shape[0]
         return self._state.log_w.shape[0]
 
     @property
@@ -598,9 +633,13 @@ class MMAEBank:
     @property
     def x(self) -> np.ndarray:
         """Combined state estimate ``(n, 4)``, eq. (4)."""
+        if self._buf is not None:
+            return self._x_view
         return _readonly(self._x_mix)
 
     @property
     def P(self) -> np.ndarray:
         """Combined covariance ``(n, 4, 4)``, eq. (5)."""
+        if self._buf is not None:
+            return self._P_view
         return _readonly(self._P_mix)

@@ -12,24 +12,35 @@ change. Here the per-model state lives in one buffer of ``ROWS = 17 M`` rows by 
     rows 16M .. 17M       NIS_j of the last step
 
 and the combined ``x`` ``(n, 4)`` and ``P`` ``(n, 4, 4)``, eqs (4)-(5), are written into arrays
-of their own, in the layout a tracker reads. A step is, per block of :data:`BLOCK` tracks (the
-block's segments of the rows stay in the L2 cache), one loop over the block's tracks for each
-model (its mode is the same for every track, so the loop has no branch on it), then loops over
-the block for the weights and the combination. The transcendentals have loops of their own:
-a sinusoid's ``sin`` and ``cos`` once each per model (``theta = (pi / L) u`` serves the
-transition and the Jacobian; the unfused kernels take three), one ``log det E`` per filter, one
-``exp`` per weight and one ``log`` per track. The window of a lane change and a missing
-measurement are selects, and the indices over tracks are unsigned, which spares numba's test
-for a negative index on every access.
+of their own, in the layout a tracker reads. The buffer has a few more columns than tracks
+(:func:`columns`), so that its rows do not fall in the same cache sets. A step is, per block of
+:data:`BLOCK` tracks (the block's segments of the rows stay in the L2 cache), one loop over the
+block's tracks for each model (its mode is the same for every track, so the loop has no branch
+on it), then loops over the block for the weights and the combination. The transcendentals
+have loops of their own: a sinusoid's ``sin`` and ``cos`` once each per model
+(``theta = (pi / L) u`` serves the transition and the Jacobian; the unfused kernels take
+three), one ``log det E`` per filter, one ``exp`` per weight and one ``log`` per track. The
+window of a lane change and a missing measurement are selects, and the indices over tracks are
+unsigned, which spares numba's test for a negative index on every access.
 
-LLVM does not vectorise these loops (the generated assembly has scalar ``vmulsd``, not
-``vmulpd``): numba cannot mark ``src`` and ``dst`` as not aliasing, and a ``prange`` body
-gets numba's ``noalias`` only when nothing in it makes or views an array, which a block's
-scratch does. A version with one ``prange`` per model over all tracks did vectorise, and was
-slower: its ~30 concurrent row streams over all ``n`` tracks and its thread launch per loop
-cost more than the SIMD saved (measured on this project's machine, ``docs/performance.md``).
-Nor are transcendentals vectorised: numba uses Intel's SVML only with an SVML-patched LLVM,
-which llvmlite's wheels are not (``numba -s``: "SVML Operational: False").
+**Vectorised.** LLVM's loop vectoriser turns these loops into 4-wide AVX2 code (``vmulpd`` on
+``ymm`` registers) and runs it, which took four changes, each measured on this project's
+machine (``docs/performance.md``):
+
+- the block's kernels are compiled with their array arguments ``noalias``
+  (:class:`NoAliasCompiler`; the callers pass arrays that do not overlap), so LLVM need not
+  prove at run time that the stores into ``dst`` do not overwrite the loads from ``src``;
+- each model's filters are a function of their own (:func:`_model_block`), not a loop over
+  the models: LLVM 19 hoists a vectorised loop's run-time alias checks out of the enclosing
+  loop, where they span every model's rows and always find a conflict, so the vectorised loop
+  had never run (callgrind counted every track through the scalar remainder);
+- ``z`` and the combined ``x`` and ``P`` are passed flat, and the block's scratch rows are
+  flat at a stride known when compiling: with a run-time row length, LLVM vectorised the
+  loops on the guess that ``z`` had one column, and fell back to scalar code each time;
+- ``sin`` and ``cos`` are Taylor series about pi / 2 (:func:`_series_sin`; a lane change's
+  phase is in [0, pi]), since a loop of ``math.sin`` calls is not vectorised: numba uses
+  Intel's SVML only with an SVML-patched LLVM, which llvmlite's wheels are not (``numba -s``:
+  "SVML Operational: False"). ``log`` and ``exp`` stay libm calls, in loops of their own.
 
 Per track and model the step computes
 
@@ -65,6 +76,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.core.compiler import Compiler
 
 from behavior_id.core.filters import fused_step  # noqa: F401 - sets numba's threading layer
 from behavior_id.core.filters.kalman import LOG_2PI, joseph_update, transported_covariance
@@ -75,17 +87,31 @@ from behavior_id.core.models.motion_model import (
     SINUSOID_PRINTED_UNSHIFTED,
 )
 
+class NoAliasCompiler(Compiler):
+    """numba's nopython pipeline with every array argument marked ``noalias`` for LLVM.
+
+    numba applies this flag itself to a ``prange`` body that makes and views no array. For a
+    function whose callers never pass overlapping arrays it is true, and it is what LLVM's
+    loop vectoriser needs to prove that a loop's stores do not overwrite its loads.
+    """
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return super().define_pipelines()
+
+
 #: Tracks per block: a block's segments of the buffer's rows stay in the L2 cache.
 BLOCK = 512
+#: Length of a row of the block's scratch: ``BLOCK`` and a cache line. Rows 4 KiB apart fall
+#: in the same sets of the L1 cache (a row of 512 doubles is 4 KiB), and a loop reading
+#: several of them evicts its own data: that cost a fifth of the step's time.
+SCRATCH_ROW = BLOCK + 8
 #: Exponent below which a weight's ``exp`` is taken as 0: ``exp(-700)`` ~ 1e-304 is the last
 #: normal double on the way down; below it ``exp`` takes glibc's slow underflow path and the
 #: combination multiplies subnormals, each about a hundred times slower. The log-weights
 #: are computed without it, so they are unchanged; the combined ``x`` and ``P`` move by less
 #: than 1e-300 of a state.
 UNDERFLOW = -700.0
-#: Row and column of each entry of a 4 x 4 symmetric matrix's upper triangle, in order.
-ROW_OF = np.array([0, 0, 0, 0, 1, 1, 1, 2, 2, 3])
-COLUMN_OF = np.array([0, 1, 2, 3, 1, 2, 3, 2, 3, 3])
 #: Per-model constants in :func:`constants`: mode, length, stiffness, damping, acceleration,
 #: then ``Q_j``'s symmetrised upper triangle (10).
 MODEL_CONSTANTS = 15
@@ -109,37 +135,75 @@ UPPER = np.array([[0, 1, 2, 3], [1, 4, 5, 6], [2, 5, 7, 8], [3, 6, 8, 9]])
 _IU = np.triu_indices(4)
 
 
+def columns(n: int) -> int:
+    """Columns of the buffer of ``n`` tracks: ``n``, padded so its rows do not share cache sets.
+
+    A row of ``c`` doubles is ``8 c`` bytes; rows whose distance is a multiple of 4 KiB (a
+    bank of 512, 1 024, ... tracks) fall in the same few sets of the L1 cache, and the loops,
+    which read up to ~20 rows at once, evict their own data (a bank of 1 024 tracks stepped a
+    quarter slower than one of 1 000). With ``c / 8`` odd, consecutive rows start in
+    different sets and cycle through all of them. The kernels read only the first ``n``.
+    """
+    return n if n < 64 else (n + 15) // 16 * 16 + 8
+
+
+#: Rows of a block's scratch besides its ``M`` rows of weights: ``det E``, two of sin and cos,
+#: three of the lateral row of F, four of the sums of ``x`` and ten of ``P``.
+SCRATCH_ROWS = 20
+
+
+def new_scratch(m: int, n: int) -> np.ndarray:
+    """Scratch for the blocks of ``n`` tracks of ``m`` models, one slab per block.
+
+    Made once per bank and kept: allocated per block and step, the ~90 KiB of each block
+    came and went from the heap, and glibc's trimming turned them into page faults, a third
+    of a step's time at 10 000 tracks in some runs.
+    """
+    return np.empty(scratch_shape(m, n))
+
+
+def scratch_shape(m: int, n: int) -> tuple[int, int, int]:
+    """Shape of :func:`new_scratch`: blocks, rows, row length."""
+    return (max(1, -(-n // BLOCK)), SCRATCH_ROWS + m, SCRATCH_ROW)
+
+
+def new_buffer(m: int, n: int) -> np.ndarray:
+    """An uninitialised buffer for ``n`` tracks of ``m`` models, ``(rows(m), columns(n))``."""
+    return np.empty((rows(m), columns(n)))
+
+
 def to_buffer(x: np.ndarray, P: np.ndarray, log_w: np.ndarray, log_lik: np.ndarray,
               nis: np.ndarray) -> np.ndarray:
     """The buffer of a bank given in the array-of-structures layout ``(n, M, ...)``.
 
-    ``P``'s upper triangle is kept (the kernels read only that).
+    ``P``'s upper triangle is kept (the kernels read only that); the padding columns
+    (:func:`columns`) are zero.
     """
     n, m = log_w.shape
-    buf = np.empty((rows(m), n))
+    buf = np.zeros((rows(m), columns(n)))
     lay = layout(m)
-    buf[lay["x"]] = x.reshape(n, 4 * m).T
-    buf[lay["P"]] = P[:, :, _IU[0], _IU[1]].reshape(n, 10 * m).T
-    buf[lay["log_w"]] = log_w.T
-    buf[lay["log_lik"]] = log_lik.T
-    buf[lay["nis"]] = nis.T
+    buf[lay["x"], :n] = x.reshape(n, 4 * m).T
+    buf[lay["P"], :n] = P[:, :, _IU[0], _IU[1]].reshape(n, 10 * m).T
+    buf[lay["log_w"], :n] = log_w.T
+    buf[lay["log_lik"], :n] = log_lik.T
+    buf[lay["nis"], :n] = nis.T
     return buf
 
 
-def model_x(buf: np.ndarray, m: int) -> np.ndarray:
+def model_x(buf: np.ndarray, m: int, n: int) -> np.ndarray:
     """Per-model means ``(n, M, 4)``: a strided view of the buffer."""
-    return buf[layout(m)["x"]].reshape(m, 4, -1).transpose(2, 0, 1)
+    return buf[layout(m)["x"], :n].reshape(m, 4, n).transpose(2, 0, 1)
 
 
-def model_P(buf: np.ndarray, m: int) -> np.ndarray:
+def model_P(buf: np.ndarray, m: int, n: int) -> np.ndarray:
     """Per-model covariances ``(n, M, 4, 4)``, made whole from their upper triangles (a copy)."""
-    upper = buf[layout(m)["P"]].reshape(m, 10, -1)
+    upper = buf[layout(m)["P"], :n].reshape(m, 10, n)
     return np.ascontiguousarray(upper[:, UPPER].transpose(3, 0, 1, 2))
 
 
-def track_rows(buf: np.ndarray, name: str, m: int) -> np.ndarray:
+def track_rows(buf: np.ndarray, name: str, m: int, n: int) -> np.ndarray:
     """``log_w``, ``log_lik`` or ``nis`` ``(n, M)``: a strided view of the buffer."""
-    return buf[layout(m)[name]].T
+    return buf[layout(m)[name], :n].T
 
 
 def track_parameters(params: np.ndarray) -> np.ndarray:
@@ -167,6 +231,67 @@ def constants(model_params: np.ndarray, Q: np.ndarray, R: np.ndarray, dt: float,
     per_model = np.concatenate([model_params[:, [0, 2, 4, 5, 6]], Qs[:, _IU[0], _IU[1]]], axis=1)
     out[HEADER:] = per_model.reshape(-1)
     return out
+
+
+#: Half-width of the range of :func:`_series_sin` and :func:`_series_cos` about pi / 2. A
+#: sinusoid's phase is in [0, pi] inside its window, and the printed entries' phase at ``x``
+#: lies below it by ``(pi / L) vx T`` (about 0.06 here): 2.2 covers both with room.
+SERIES_RANGE = 2.2
+HALF_PI = 0.5 * math.pi
+#: Taylor coefficients of sin y (y^1 .. y^25) and cos y (y^0 .. y^26), y = theta - pi / 2.
+#: Their truncation error at |y| = 2.2 is below 2e-19; the sum's rounding leaves ~1e-15
+#: (``tests/test_bank_kernels.py`` checks both against libm on the whole range).
+_SIN_TERMS = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(13))
+_COS_TERMS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(14))
+
+
+@njit(inline="always")
+def _in_y2(terms, y2):
+    """``sum_k terms[k] y2^k`` by Horner's rule."""
+    p = terms[len(terms) - 1]
+    for k in range(len(terms) - 2, -1, -1):
+        p = p * y2 + terms[k]
+    return p
+
+
+@njit(inline="always")
+def _sin_y(y):
+    """sin y by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
+    return y * _in_y2(_SIN_TERMS, y * y)
+
+
+@njit(inline="always")
+def _cos_y(y):
+    """cos y by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
+    return _in_y2(_COS_TERMS, y * y)
+
+
+@njit(inline="always")
+def _series_sin(theta):
+    """sin theta = cos(theta - pi / 2), the argument clamped into the series' range.
+
+    A loop of ``math.sin`` calls is not vectorised (numba's LLVM has no vector libm); this
+    is a polynomial, and it is. Outside the range its value is wrong; the caller recomputes
+    those with libm.
+    """
+    y = min(max(theta - HALF_PI, -SERIES_RANGE), SERIES_RANGE)
+    return _cos_y(y)
+
+
+@njit(inline="always")
+def _series_cos(theta):
+    """cos theta = -sin(theta - pi / 2), as :func:`_series_sin`."""
+    y = min(max(theta - HALF_PI, -SERIES_RANGE), SERIES_RANGE)
+    return -_sin_y(y)
+
+
+@njit(cache=True)
+def series_sin_cos(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_series_sin` and :func:`_series_cos` of each entry of ``theta`` (for the tests)."""
+    s, c = np.empty_like(theta), np.empty_like(theta)
+    for i in range(theta.shape[0]):
+        s[i], c[i] = _series_sin(theta[i]), _series_cos(theta[i])
+    return s, c
 
 
 @njit(inline="always")
@@ -212,7 +337,7 @@ def _predict_update(src, dst, c, z, j, m, o, t, a, b, cc, d, x3, det, i):
     p00, p01, p02, p03 = f[0] + c[o + 5], f[1] + c[o + 6], f[2] + c[o + 7], f[3] + c[o + 8]
     p11, p12, p13 = f[4] + c[o + 9], f[5] + c[o + 10], f[6] + c[o + 11]
     p22, p23, p33 = f[7] + c[o + 12], f[8] + c[o + 13], f[9] + c[o + 14]
-    z0, z1 = z[t, 0], z[t, 1]
+    z0, z1 = z[2 * t], z[2 * t + 1]  # z flat: a stride LLVM knows
     missing = (z0 != z0) | (z1 != z1)
     up = joseph_update(x0, x1, x2, x3, p00, p01, p02, p03, p11, p12, p13, p22, p23, p33,
                        r00, r01, r11, z0 - x0, z1 - x2, False)
@@ -263,10 +388,15 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
             px, vx, start = src[xr, t], src[xr + 1, t], tp[j, 1, t]
             sn[i] = k * (px + vx * dt - start)
             cs[i] = sn[i] if kind == 1 else k * (px - start)
-        for i in range(nb):  # sin and cos once per model and track
-            theta = sn[i]
-            sn[i] = math.sin(theta)
-            cs[i] = math.cos(cs[i])
+        for i in range(nb):  # sin and cos once per model and track, by series (vectorised)
+            lateral[0, i], lateral[1, i] = sn[i], cs[i]  # the arguments, for the fix-up
+            sn[i] = _series_sin(sn[i])
+            cs[i] = _series_cos(cs[i])
+        for i in range(nb):  # libm where an argument is outside the series' range (not in
+            if abs(lateral[0, i] - HALF_PI) > SERIES_RANGE:  # a lane change's window)
+                sn[i] = math.sin(lateral[0, i])
+            if abs(lateral[1, i] - HALF_PI) > SERIES_RANGE:
+                cs[i] = math.cos(lateral[1, i])
         for i in range(nb):
             t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
             px, vx, amp, start = src[xr, t], src[xr + 1, t], tp[j, 0, t], tp[j, 1, t]
@@ -296,11 +426,13 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
 
 
 @njit(inline="always")
-def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, w, top, keep, total):
+def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, top, keep, total):
     """Weights, eqs (1)-(3), and combination, eqs (4)-(5), of tracks ``t0 .. t0 + nb``.
 
-    Writes the combined ``x`` and ``P`` into ``x_mix`` ``(n, 4)`` and ``P_mix`` ``(n, 4, 4)``.
-    ``xs`` ``(4, nb)``, ``w`` ``(M, nb)``, ``top``, ``keep``, ``total`` ``(nb,)``: scratch.
+    Writes the combined ``x`` and ``P`` into ``x_mix`` and ``P_mix``, those of ``(n, 4)`` and
+    ``(n, 4, 4)`` arrays made flat. Scratch: ``xs`` and ``pu`` flat, 4 and 10 rows of
+    :data:`SCRATCH_ROW` (the sums of ``x`` and of ``P``'s upper triangle), ``w`` ``(M, nb)``,
+    and ``top``, ``keep``, ``total`` ``(nb,)``.
     """
     floor = c[1]
     wr, lr = 14 * m, 15 * m
@@ -357,56 +489,108 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, w, top, keep, total):
             t = np.uint64(t0 + i)
             lw = src[wr + j, t]
             dst[wr + j, t] = lw if keep[i] != 0.0 else dst[wr + j, t]
-    for r in range(4):  # x = sum_j w_j x+_j
-        for i in range(nb):
-            xs[r, i] = 0.0
-        for j in range(m):
-            for i in range(nb):
-                t = np.uint64(t0 + i)
-                xs[r, i] += w[j, i] * dst[4 * j + r, t]
-        for i in range(nb):
-            x_mix[np.uint64(t0 + i), r] = xs[r, i]
-    for q in range(10):  # P = sum_j w_j [(x+_j - x)(x+_j - x)' + P+_j], upper triangle
-        r, s = ROW_OF[q], COLUMN_OF[q]
-        for i in range(nb):
-            top[i] = 0.0  # the entry's sum, in the scratch
-        for j in range(m):
-            pr = 4 * m + 10 * j + q
-            for i in range(nb):
-                t = np.uint64(t0 + i)
-                d_r = dst[4 * j + r, t] - xs[r, i]
-                d_s = dst[4 * j + s, t] - xs[s, i]
-                top[i] += w[j, i] * (d_r * d_s + dst[pr, t])
+    B = SCRATCH_ROW  # xs and pu are flat, a row every B: offsets LLVM knows at compile time
+    for i in range(nb):  # x = sum_j w_j x+_j
+        xs[i] = 0.0
+        xs[B + i] = 0.0
+        xs[2 * B + i] = 0.0
+        xs[3 * B + i] = 0.0
+    for j in range(m):
+        xr = 4 * j
         for i in range(nb):
             t = np.uint64(t0 + i)
-            P_mix[t, r, s] = top[i]
-            P_mix[t, s, r] = top[i]
+            wj = w[j, i]
+            xs[i] += wj * dst[xr, t]
+            xs[B + i] += wj * dst[xr + 1, t]
+            xs[2 * B + i] += wj * dst[xr + 2, t]
+            xs[3 * B + i] += wj * dst[xr + 3, t]
+    for i in range(nb):
+        for q in range(10):
+            pu[q * B + i] = 0.0
+    for j in range(m):  # P = sum_j w_j [(x+_j - x)(x+_j - x)' + P+_j], upper triangle
+        xr, pr = 4 * j, 4 * m + 10 * j
+        for i in range(nb):
+            t = np.uint64(t0 + i)
+            wj = w[j, i]
+            d0, d1 = dst[xr, t] - xs[i], dst[xr + 1, t] - xs[B + i]
+            d2, d3 = dst[xr + 2, t] - xs[2 * B + i], dst[xr + 3, t] - xs[3 * B + i]
+            pu[i] += wj * (d0 * d0 + dst[pr, t])
+            pu[B + i] += wj * (d0 * d1 + dst[pr + 1, t])
+            pu[2 * B + i] += wj * (d0 * d2 + dst[pr + 2, t])
+            pu[3 * B + i] += wj * (d0 * d3 + dst[pr + 3, t])
+            pu[4 * B + i] += wj * (d1 * d1 + dst[pr + 4, t])
+            pu[5 * B + i] += wj * (d1 * d2 + dst[pr + 5, t])
+            pu[6 * B + i] += wj * (d1 * d3 + dst[pr + 6, t])
+            pu[7 * B + i] += wj * (d2 * d2 + dst[pr + 7, t])
+            pu[8 * B + i] += wj * (d2 * d3 + dst[pr + 8, t])
+            pu[9 * B + i] += wj * (d3 * d3 + dst[pr + 9, t])
+    for i in range(nb):  # into the tracker's layout, x (n, 4) and P (n, 4, 4), flat here
+        t = np.uint64(t0 + i)
+        b = 4 * t
+        x_mix[b], x_mix[b + 1] = xs[i], xs[B + i]
+        x_mix[b + 2], x_mix[b + 3] = xs[2 * B + i], xs[3 * B + i]
+        p0, p1, p2, p3, p4 = pu[i], pu[B + i], pu[2 * B + i], pu[3 * B + i], pu[4 * B + i]
+        p5, p6, p7, p8, p9 = (pu[5 * B + i], pu[6 * B + i], pu[7 * B + i], pu[8 * B + i],
+                              pu[9 * B + i])
+        b = 16 * t
+        P_mix[b], P_mix[b + 1], P_mix[b + 2], P_mix[b + 3] = p0, p1, p2, p3
+        P_mix[b + 4], P_mix[b + 5], P_mix[b + 6], P_mix[b + 7] = p1, p4, p5, p6
+        P_mix[b + 8], P_mix[b + 9], P_mix[b + 10], P_mix[b + 11] = p2, p5, p7, p8
+        P_mix[b + 12], P_mix[b + 13], P_mix[b + 14], P_mix[b + 15] = p3, p6, p8, p9
+
+
+@njit(cache=True, error_model="numpy", pipeline_class=NoAliasCompiler)
+def _model_block(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
+    """Model ``j`` of tracks ``t0 .. t0 + nb`` (:func:`_filters`), a function of its own.
+
+    Not inlined into the loop over the models on purpose: LLVM (19 and later) hoists a
+    vectorised loop's run-time alias checks out of an enclosing loop, where they span the
+    rows of every model and always find a conflict, so the vectorised loop never ran (all
+    of a block's tracks went through the scalar remainder: counted with callgrind).
+    """
+    _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral)
+
+
+@njit(cache=True, error_model="numpy", pipeline_class=NoAliasCompiler)
+def _block_kernel(src, dst, x_mix, P_mix, tp, c, z, t0, nb, det, sn, cs, lateral, xs, pu, w):
+    """Tracks ``t0 .. t0 + nb``: every model's filters, then weights and combination.
+
+    Compiled with its array arguments ``noalias`` (:class:`NoAliasCompiler`), which lets
+    LLVM vectorise its loops over the block's tracks: the caller passes arrays that do not
+    overlap. ``x_mix``, ``P_mix`` and ``z`` are flat (:func:`_mix`, :func:`_predict_update`);
+    ``det``, ``sn``, ``cs`` ``(nb,)``, ``lateral`` ``(3, nb)``, ``xs``, ``pu`` (flat) and
+    ``w`` ``(M, nb)`` are scratch.
+    """
+    m = (c.shape[0] - HEADER) // MODEL_CONSTANTS
+    for j in range(m):
+        _model_block(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral)
+    _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, det, sn, cs)
 
 
 @njit(cache=True)
-def _block(src, dst, x_mix, P_mix, tp, c, z, t0, nb):
-    """Tracks ``t0 .. t0 + nb``: every model's filters, then weights and combination.
+def _block(src, dst, x_mix, P_mix, tp, c, z, t0, nb, scratch):
+    """Tracks ``t0 .. t0 + nb``: check ``z``'s rows, then :func:`_block_kernel` on ``scratch``.
 
-    Returns the number of rows of ``z`` that are neither finite nor all NaN. Compiled once and
-    called by both :func:`soa_step` and :func:`soa_step_parallel` (a call per block of
-    :data:`BLOCK` tracks costs nothing measurable), rather than inlined into each.
+    ``scratch`` is the block's ``(SCRATCH_ROWS + M, SCRATCH_ROW)`` (:func:`new_scratch`); its
+    rows are handed to the kernel as separate arrays. Returns the number of rows of ``z`` that
+    are neither finite nor all NaN. Compiled once and called by both :func:`soa_step` and
+    :func:`soa_step_parallel` (a call per block of :data:`BLOCK` tracks costs nothing
+    measurable), rather than inlined into each.
     """
-    m = (c.shape[0] - HEADER) // MODEL_CONSTANTS
     bad = 0
     for i in range(nb):
         z0, z1 = z[t0 + i, 0], z[t0 + i, 1]
         bad += 1 if (((z0 != z0) != (z1 != z1)) | (abs(z0) == math.inf)
                      | (abs(z1) == math.inf)) else 0
-    det, sn, cs, lateral = np.empty(nb), np.empty(nb), np.empty(nb), np.empty((3, nb))
-    for j in range(m):
-        _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral)
-    _mix(src, dst, x_mix, P_mix, c, m, t0, nb, np.empty((4, nb)), np.empty((m, nb)), det,
-         sn, cs)
+    _block_kernel(src, dst, x_mix.reshape(-1), P_mix.reshape(-1), tp, c, z.reshape(-1), t0, nb,
+                  scratch[0], scratch[1],
+                  scratch[2], scratch[3:6], scratch[6:10].reshape(-1), scratch[10:20].reshape(-1),
+                  scratch[20:])
     return bad
 
 
 @njit(cache=True)
-def soa_step(src, dst, x_mix, P_mix, tp, c, z):
+def soa_step(src, dst, x_mix, P_mix, tp, c, z, scratch):
     """One MMAE step of the ``n`` tracks of ``z`` (module docstring), serially.
 
     For few tracks: no thread launch.
@@ -418,6 +602,7 @@ def soa_step(src, dst, x_mix, P_mix, tp, c, z):
         tp: Per-track parameters ``(M, 4, >= n)`` (:func:`track_parameters`).
         c: Constants (:func:`constants`).
         z: Measurements ``(n, 2)``; a row with a NaN means none.
+        scratch: The blocks' scratch (:func:`new_scratch`), written.
 
     Returns:
         The number of rows of ``z`` that are neither finite nor all NaN (then ``dst`` is
@@ -426,12 +611,13 @@ def soa_step(src, dst, x_mix, P_mix, tp, c, z):
     n = z.shape[0]
     bad = 0
     for t0 in range(0, n, BLOCK):
-        bad += _block(src, dst, x_mix, P_mix, tp, c, z, t0, min(BLOCK, n - t0))
+        bad += _block(src, dst, x_mix, P_mix, tp, c, z, t0, min(BLOCK, n - t0),
+                      scratch[t0 // BLOCK])
     return bad
 
 
 @njit(cache=True, parallel=True)
-def soa_step_parallel(src, dst, x_mix, P_mix, tp, c, z):
+def soa_step_parallel(src, dst, x_mix, P_mix, tp, c, z, scratch):
     """:func:`soa_step` with its blocks split over numba's threads (the same numbers).
 
     Blocks are independent (no sum of floats runs across them), so the numbers are the
@@ -442,5 +628,5 @@ def soa_step_parallel(src, dst, x_mix, P_mix, tp, c, z):
     bad = 0
     for b in prange(blocks):
         t0 = b * BLOCK
-        bad += _block(src, dst, x_mix, P_mix, tp, c, z, t0, min(BLOCK, n - t0))
+        bad += _block(src, dst, x_mix, P_mix, tp, c, z, t0, min(BLOCK, n - t0), scratch[b])
     return bad
