@@ -3,8 +3,9 @@
 One vehicle-step is one track advanced by all M filters (predict and update), the weight update
 and the combination of eqs (4)-(5). Both implementations run side by side in the same process,
 on the same measurements, so their ratio is meaningful on a shared, noisy machine; each is
-timed as the best of several repeats, each from a built bank after its first step
-(construction, compilation and the soa kernel's first conversion are not vehicle-steps). The
+timed as the best of several repeats, each from a built bank after its first two steps
+(construction, compilation, the soa kernel's first conversion and the first allocation of its
+second buffer are not vehicle-steps). The
 batched IMM (:mod:`behavior_id.core.filters.imm`, its mixing in numpy before the same kernels)
 is timed in the same run, so MMAE's cost against IMM's is a ratio too.
 
@@ -68,6 +69,12 @@ R = 2.5e-3 * np.eye(2)
 X0 = np.array([0.0, 10.0, 0.0, 0.0])
 P0 = 1e-2 * np.eye(4)
 REPEATS = 3
+#: Rounds of :func:`time_banks`: each times every bank variant once.
+BANK_ROUNDS = 5
+#: Vehicle-steps a bank variant runs at least per round (``steps`` raised at small n): at
+#: n = 1, 20 steps of the soa bank last a tenth of a millisecond, and one preemption in
+#: a round moved the ratio to the unfused bank between 3.3 and 4.8.
+MIN_VEHICLE_STEPS = 2000
 IMM_STAY = 0.99
 
 
@@ -167,25 +174,47 @@ def _threads(count: int, fn: Callable[[], float]) -> float:
         numba.set_num_threads(threads)
 
 
-def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:
-    """Seconds for ``steps`` bank steps of ``n`` tracks, reading the combined x and P each step.
+def _time_steps(bank: MMAEBank, z: np.ndarray) -> float:
+    """Seconds for ``len(z) - 2`` steps of ``bank``, reading the combined x and P each step.
 
-    The best of :data:`REPEATS`, each on a new bank built and stepped once outside the timing:
-    its construction, the kernels' compilation and the soa kernel's first conversion to its
-    buffer are not vehicle-steps.
+    The first two steps are not timed: the soa kernel's first conversion to its buffer and the
+    first allocation of its second buffer (it then writes over the buffers of the step before
+    last) are not vehicle-steps.
     """
-    z = _measurements(n, steps + 1)
-    best = np.inf
-    for _ in range(REPEATS):
-        bank = make(n)
-        bank.step(z[0])
+    for k in range(2):
+        bank.step(z[k])
         bank.x, bank.P  # noqa: B018
-        start = time.perf_counter()
-        for k in range(1, steps + 1):
-            bank.step(z[k])
-            bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
-        best = min(best, time.perf_counter() - start)
+    start = time.perf_counter()
+    for k in range(2, len(z)):
+        bank.step(z[k])
+        bank.x, bank.P  # noqa: B018 - the combination is part of a vehicle-step
+    return time.perf_counter() - start
+
+
+def time_banks(n: int, steps: int, variants: dict[str, tuple[Callable[[int], MMAEBank],
+                                                               int | None]]) -> dict[str, float]:
+    """Seconds for ``steps`` bank steps of ``n`` tracks of each variant, interleaved.
+
+    ``variants`` maps a name to a bank maker and a thread count (``None``: numba's). Each of
+    :data:`BANK_ROUNDS` rounds times every variant once, one after the other, each on a new bank
+    (:func:`_time_steps`); a variant's time is its best round. Interleaving keeps a ratio of
+    two variants honest on a machine whose speed drifts: a slow minute slows the round of
+    every variant, not the repeats of one.
+    """
+    z = _measurements(n, steps + 2)
+    best = dict.fromkeys(variants, np.inf)
+    for _ in range(BANK_ROUNDS):
+        for name, (make, threads) in variants.items():
+            bank = make(n)
+            seconds = (_time_steps(bank, z) if threads is None else
+                       _threads(threads, lambda bank=bank: _time_steps(bank, z)))
+            best[name] = min(best[name], seconds)
     return best
+
+
+def time_bank(n: int, steps: int, make: Callable[[int], MMAEBank] = _mmae) -> float:
+    """Seconds for ``steps`` steps of ``n`` tracks of one bank: :func:`time_banks`' best round."""
+    return time_banks(n, steps, {"bank": (make, None)})["bank"]
 
 
 def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
@@ -201,7 +230,7 @@ def time_filterpy(n: int, steps: int, lean: bool = False) -> float:
             bank.update(zi)
 
     best = np.inf
-    for _ in range(REPEATS):  # as the bank: built and stepped once outside the timing
+    for _ in range(REPEATS):  # built and stepped once outside the timing
         banks = [MMAEFilterBank([kind(m) for m in MODELS], [1 / 3] * 3, dim_x=4)
                  for _ in range(n)]
         step(banks, z[0])
@@ -272,15 +301,16 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         timed = min(n, filterpy_tracks)
         reference = timed * steps / time_filterpy(timed, steps)
         lean = timed * steps / time_filterpy(timed, steps, lean=True)
-        rate = {}  # interleaved: each kernel beside the others, on 1 thread and on all
-        for name, make in (("unfused", _unfused), ("fused", _fused), ("soa", _soa)):
-            rate[name] = n * steps / time_bank(n, steps, make)
-            if name != "unfused":
-                rate[f"{name}_1thread"] = _threads(
-                    1, lambda n=n, make=make: n * steps / time_bank(n, steps, make))
-        imm = n * steps / time_bank(n, steps, _imm)
+        # interleaved: each kernel beside the others, on 1 thread and on all, round by round;
+        # at small n more steps, so that a round is not over in a fraction of a millisecond
+        bank_steps = max(steps, MIN_VEHICLE_STEPS // n)
+        seconds = time_banks(n, bank_steps, {
+            "unfused": (_unfused, None), "fused_1thread": (_fused, 1), "fused": (_fused, None),
+            "soa_1thread": (_soa, 1), "soa": (_soa, None), "imm": (_imm, None)})
+        rate = {name: n * bank_steps / t for name, t in seconds.items()}
+        imm = rate["imm"]
         ours = rate["soa"]
-        rows.append({"n_tracks": n, "models": len(MODELS), "steps": steps,
+        rows.append({"n_tracks": n, "models": len(MODELS), "steps": bank_steps,
                      "bank_vehicle_steps_per_s": ours,
                      "filterpy_vehicle_steps_per_s": reference,
                      "filterpy_tracks_timed": timed, "speedup": ours / reference,
@@ -324,15 +354,23 @@ def run_crossover(sizes: Sequence[int], steps: int, out_dir: str | Path) -> pd.D
         z = _measurements(n, 1)[0]
         bank.step(z)
         args = (bank._buf, np.empty_like(bank._buf), np.empty((n, 4)), np.empty((n, 4, 4)),
-                bank._tp, bank._constants, z)
+                bank._tp, bank._constants, z, soa_step.new_scratch(bank.n_models, n))
 
-        def timed(kernel: Callable[..., int], n: int = n, args: tuple = args) -> float:
+        variants = {"serial": (soa_step.soa_step, None),
+                    "one": (soa_step.soa_step_parallel, 1),
+                    "every": (soa_step.soa_step_parallel, None)}
+        best = dict.fromkeys(variants, np.inf)
+        for kernel, _ in variants.values():
             kernel(*args)  # compiled outside the timing
-            return n * steps / _best_of(lambda: [kernel(*args) for _ in range(steps)])
-
-        serial = timed(soa_step.soa_step)
-        one = _threads(1, lambda timed=timed: timed(soa_step.soa_step_parallel))
-        every = timed(soa_step.soa_step_parallel)
+        for _ in range(BANK_ROUNDS):  # interleaved, as time_banks
+            for name, (kernel, count) in variants.items():
+                def calls(kernel: Callable[..., int] = kernel) -> float:
+                    start = time.perf_counter()
+                    for _ in range(steps):
+                        kernel(*args)
+                    return time.perf_counter() - start
+                best[name] = min(best[name], calls() if count is None else _threads(count, calls))
+        serial, one, every = (n * steps / best[name] for name in ("serial", "one", "every"))
         rows.append({"n_tracks": n, "serial_vehicle_steps_per_s": serial,
                      "threaded_1thread_vehicle_steps_per_s": one,
                      "threaded_vehicle_steps_per_s": every, "threads": threads,
