@@ -364,7 +364,7 @@ def run_crossover(sizes: Sequence[int], steps: int, out_dir: str | Path) -> pd.D
             kernel(*args)  # compiled outside the timing
         for _ in range(BANK_ROUNDS):  # interleaved, as time_banks
             for name, (kernel, count) in variants.items():
-                def calls(kernel: Callable[..., int] = kernel) -> float:
+                def calls(kernel: Callable[..., int] = kernel, args: tuple = args) -> float:
                     start = time.perf_counter()
                     for _ in range(steps):
                         kernel(*args)

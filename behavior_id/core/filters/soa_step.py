@@ -87,6 +87,7 @@ from behavior_id.core.models.motion_model import (
     SINUSOID_PRINTED_UNSHIFTED,
 )
 
+
 class NoAliasCompiler(Compiler):
     """numba's nopython pipeline with every array argument marked ``noalias`` for LLVM.
 
@@ -96,6 +97,7 @@ class NoAliasCompiler(Compiler):
     """
 
     def define_pipelines(self):
+        """Numba's own pipelines, after setting the ``noalias`` flag they compile with."""
         self.state.flags.noalias = True
         return super().define_pipelines()
 
@@ -256,19 +258,19 @@ def _in_y2(terms, y2):
 
 @njit(inline="always")
 def _sin_y(y):
-    """sin y by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
+    """The sine of ``y`` by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
     return y * _in_y2(_SIN_TERMS, y * y)
 
 
 @njit(inline="always")
 def _cos_y(y):
-    """cos y by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
+    """The cosine of ``y`` by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
     return _in_y2(_COS_TERMS, y * y)
 
 
 @njit(inline="always")
 def _series_sin(theta):
-    """sin theta = cos(theta - pi / 2), the argument clamped into the series' range.
+    """The sine of ``theta`` as cos(theta - pi / 2), the argument clamped into the series' range.
 
     A loop of ``math.sin`` calls is not vectorised (numba's LLVM has no vector libm); this
     is a polynomial, and it is. Outside the range its value is wrong; the caller recomputes
@@ -280,7 +282,7 @@ def _series_sin(theta):
 
 @njit(inline="always")
 def _series_cos(theta):
-    """cos theta = -sin(theta - pi / 2), as :func:`_series_sin`."""
+    """The cosine of ``theta`` as -sin(theta - pi / 2), as :func:`_series_sin`."""
     y = min(max(theta - HALF_PI, -SERIES_RANGE), SERIES_RANGE)
     return -_sin_y(y)
 
