@@ -365,11 +365,12 @@ def _predict_update(src, dst, c, z, j, m, o, t, a, b, cc, d, x3, det, i):
 def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
     """Model ``j`` of tracks ``t0 .. t0 + nb``: predict, update and log-likelihood.
 
-    Loops of their own: the arguments of a sinusoid's ``sin`` and ``cos``, the calls, and the
-    lateral row of F and ``vy-`` per track (``lateral`` ``(3, nb)``: its entries in columns
-    ``x`` and ``vx``, and ``vy-``; a linear model's entries in columns ``y`` and ``vy`` are
-    the same for every track). Then one loop of filters: :func:`_predict_update` is inlined
-    once per block kernel, which keeps numba's compile time down.
+    Loops of their own: the arguments of a sinusoid's ``sin`` and ``cos``, their series
+    (:func:`_series_sin`; libm for an argument outside the series' range), and the lateral
+    row of F and ``vy-`` per track (``lateral`` ``(3, nb)``: its entries in columns ``x`` and
+    ``vx``, and ``vy-``; a linear model's entries in columns ``y`` and ``vy`` are the same for
+    every track). Then one loop of filters: :func:`_predict_update` is inlined once, into
+    :func:`_model_block`, which keeps numba's compile time down.
     """
     kind, lt, k, o = _model(c, j)
     dt, length, ky, kv = c[0], c[o + 1], c[o + 2], c[o + 3]
