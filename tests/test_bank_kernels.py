@@ -247,6 +247,30 @@ def test_a_lane_change_outside_the_series_range_takes_libm():
                                    rtol=1e-10, atol=1e-10, err_msg=key)
 
 
+@pytest.mark.parametrize("form", ["exact", "printed"])
+def test_tracks_before_and_past_their_window_equal_unfused(form):
+    """Phases far outside the series' range, where the lane change is over (or not begun):
+    the soa step takes neither series nor libm values there, and still equals unfused."""
+    models = [ConstantVelocity(), SinusoidalLaneChange("left", 3.7, 30.0, 0.0,
+                                                       jacobian_form=form)]
+    n = 12
+    x0 = np.tile([0.0, 30.0, 0.0, 0.0], (n, 1))
+    x0[:, 0] = np.concatenate([np.linspace(-200.0, -20.0, n // 2),
+                               np.linspace(60.0, 400.0, n // 2)])
+    theta = np.pi / 30.0 * (x0[:, 0] + 30.0 * DT)
+    assert (abs(theta - np.pi / 2) > soa_step.SERIES_RANGE).all()  # the case is real
+    banks = []
+    for kernel in ("unfused", "soa"):
+        bank = MMAEBank(models, DT, 1e-3 * np.eye(4), 1e-2 * np.eye(2), x0, 0.1 * np.eye(4))
+        bank.kernel = kernel
+        for k in range(3):
+            bank.step(x0[:, [0, 2]] + [3.0 * (k + 1), 0.05 * k])
+        banks.append(bank)
+    for key in KEYS:
+        np.testing.assert_allclose(getattr(banks[1], key), getattr(banks[0], key),
+                                   rtol=1e-10, atol=1e-10, err_msg=key)
+
+
 @pytest.mark.parametrize("n", [64, 512, 1000, 1024, 4096, 10_000])
 def test_the_buffer_rows_start_in_different_cache_sets(n):
     """Rows a multiple of 4 KiB apart share the L1 cache's sets; the padded row does not."""

@@ -395,11 +395,17 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
             lateral[0, i], lateral[1, i] = sn[i], cs[i]  # the arguments, for the fix-up
             sn[i] = _series_sin(sn[i])
             cs[i] = _series_cos(cs[i])
-        for i in range(nb):  # libm where an argument is outside the series' range (not in
-            if abs(lateral[0, i] - HALF_PI) > SERIES_RANGE:  # a lane change's window)
-                sn[i] = math.sin(lateral[0, i])
-            if abs(lateral[1, i] - HALF_PI) > SERIES_RANGE:
-                cs[i] = math.cos(lateral[1, i])
+        # libm where an argument is outside the series' range, for a track inside its window
+        # only: outside it the values are not used, and a track past its window (most of
+        # them, in a long replay) would cost two libm calls per model and step
+        for i in range(nb):
+            t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
+            u = src[xr, t] + src[xr + 1, t] * dt - tp[j, 1, t]  # as in the next loop
+            if (u >= 0.0) & (u <= length):
+                if abs(lateral[0, i] - HALF_PI) > SERIES_RANGE:
+                    sn[i] = math.sin(lateral[0, i])
+                if abs(lateral[1, i] - HALF_PI) > SERIES_RANGE:
+                    cs[i] = math.cos(lateral[1, i])
         for i in range(nb):
             t = np.uint64(t0 + i)  # unsigned: no wraparound test on the index
             px, vx, amp, start = src[xr, t], src[xr + 1, t], tp[j, 0, t], tp[j, 1, t]
