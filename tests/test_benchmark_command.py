@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from behavior_id.cli import main
+from behavior_id.core.filters import threading_layer
 from behavior_id.runtime.peak_memory import baseline_mib, peak_rss_mib
 
 
@@ -47,6 +48,8 @@ def test_benchmark_writes_both_tables(tmp_path):
                                crossover["threaded_vehicle_steps_per_s"]
                                / crossover["serial_vehicle_steps_per_s"], rtol=1e-3, atol=1e-4)
     assert set(crossover["cores"]) == {os.cpu_count()}
+    assert set(bank["threading_layer"]) == set(crossover["threading_layer"]) == {
+        threading_layer.CHOSEN}  # the layer the kernels ran on, beside the figures
     observer = pd.read_csv(tmp_path / "observer_overhead.csv")
     assert list(observer["vehicles"]) == [10]
     assert (observer[["bare_ms_per_step", "observed_ms_per_step", "with_risk_ms_per_step"]]

@@ -330,7 +330,8 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "speedup_1thread_over_lean": rate["soa_1thread"] / lean})
     from behavior_id.benchmarks.sumo import cpu_model  # the machine, beside every figure
 
-    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count(),
+                                      threading_layer=numba.threading_layer())
     write_csv(table.round(4), Path(out_dir) / "bank_throughput.csv")
     return table
 
@@ -378,6 +379,7 @@ def run_crossover(sizes: Sequence[int], steps: int, out_dir: str | Path) -> pd.D
                      "threaded_over_serial": every / serial})
     from behavior_id.benchmarks.sumo import cpu_model
 
-    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count())
+    table = pd.DataFrame(rows).assign(cpu=cpu_model(), cores=os.cpu_count(),
+                                      threading_layer=numba.threading_layer())
     write_csv(table.round(4), Path(out_dir) / "soa_crossover.csv")
     return table

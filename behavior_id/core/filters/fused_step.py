@@ -36,11 +36,10 @@ splits them over threads with ``prange`` and returns exactly the serial kernel's
 from __future__ import annotations
 
 import math
-import os
 
-import numba
 from numba import njit, prange
 
+from behavior_id.core.filters import threading_layer  # noqa: F401 - sets numba's threading layer
 from behavior_id.core.filters.kalman import (
     LOG_2PI,
     joseph_update,
@@ -48,14 +47,6 @@ from behavior_id.core.filters.kalman import (
     write_update,
 )
 from behavior_id.core.models.motion_model import lateral_row, lateral_velocity_next, speed_next
-
-# numba picks its threading layer at the first threaded launch: TBB if installed, else OpenMP.
-# GNU OpenMP kills a child forked after the parent used it ("fork() called from a process already
-# using GNU OpenMP"), and the sweep's process pool forks its workers; the workqueue layer is
-# fork-safe. It is not thread-safe (two Python threads in a threaded kernel at once abort), and
-# nothing here steps banks from several threads. NUMBA_THREADING_LAYER, if set, wins.
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
 
 
 @njit(inline="always")

@@ -78,7 +78,7 @@ import numpy as np
 from numba import njit, prange
 from numba.core.compiler import Compiler
 
-from behavior_id.core.filters import fused_step  # noqa: F401 - sets numba's threading layer
+from behavior_id.core.filters import threading_layer  # noqa: F401 - sets numba's threading layer
 from behavior_id.core.filters.kalman import LOG_2PI, joseph_update, transported_covariance
 from behavior_id.core.models.motion_model import (
     CARRY,
