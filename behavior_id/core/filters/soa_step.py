@@ -40,7 +40,10 @@ machine (``docs/performance.md``):
 - ``sin`` and ``cos`` are Taylor series about pi / 2 (:func:`_series_sin`; a lane change's
   phase is in [0, pi]), since a loop of ``math.sin`` calls is not vectorised: numba uses
   Intel's SVML only with an SVML-patched LLVM, which llvmlite's wheels are not (``numba -s``:
-  "SVML Operational: False"). ``log`` and ``exp`` stay libm calls, in loops of their own.
+  "SVML Operational: False"). ``log`` and ``exp`` are polynomials on the floats' bits
+  (:mod:`.vector_exp_log`, within 1-3 ulp of libm), libm taking a block with a ``log``
+  argument outside the positive normal floats; ``sin`` and ``cos`` take libm only for a
+  track inside its lane change's window whose phase is outside the series' range.
 
 Per track and model the step computes
 
@@ -78,7 +81,10 @@ import numpy as np
 from numba import njit, prange
 from numba.core.compiler import Compiler
 
-from behavior_id.core.filters import threading_layer  # noqa: F401 - sets numba's threading layer
+from behavior_id.core.filters import (
+    threading_layer,  # noqa: F401 - sets numba's threading layer
+    vector_exp_log,
+)
 from behavior_id.core.filters.kalman import LOG_2PI, joseph_update, transported_covariance
 from behavior_id.core.models.motion_model import (
     CARRY,
@@ -248,24 +254,15 @@ _COS_TERMS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(14))
 
 
 @njit(inline="always")
-def _in_y2(terms, y2):
-    """``sum_k terms[k] y2^k`` by Horner's rule."""
-    p = terms[len(terms) - 1]
-    for k in range(len(terms) - 2, -1, -1):
-        p = p * y2 + terms[k]
-    return p
-
-
-@njit(inline="always")
 def _sin_y(y):
     """The sine of ``y`` by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
-    return y * _in_y2(_SIN_TERMS, y * y)
+    return y * vector_exp_log.horner(_SIN_TERMS, y * y)
 
 
 @njit(inline="always")
 def _cos_y(y):
     """The cosine of ``y`` by its Taylor series, for |y| <= :data:`SERIES_RANGE`."""
-    return _in_y2(_COS_TERMS, y * y)
+    return vector_exp_log.horner(_COS_TERMS, y * y)
 
 
 @njit(inline="always")
@@ -294,6 +291,24 @@ def series_sin_cos(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for i in range(theta.shape[0]):
         s[i], c[i] = _series_sin(theta[i]), _series_cos(theta[i])
     return s, c
+
+
+@njit(inline="always")
+def _log_in_place(a, nb):
+    """``a[:nb] = log a[:nb]``, vectorised where it can be.
+
+    By :mod:`.vector_exp_log` when every entry is in its domain, else by libm, which also
+    gives zero, negative, subnormal, infinite and NaN arguments their values.
+    """
+    misses = 0
+    for i in range(nb):
+        misses += 0 if vector_exp_log.log_domain(a[i]) else 1
+    if misses == 0:
+        for i in range(nb):
+            a[i] = vector_exp_log.log(a[i])
+    else:
+        for i in range(nb):
+            a[i] = math.log(a[i])
 
 
 @njit(inline="always")
@@ -429,9 +444,10 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
         _predict_update(src, dst, c, z, j, m, o, t, lateral[0, i], lateral[1, i], cc, d,
                         lateral[2, i], det, i)
     lr, nr = 15 * m + j, 16 * m + j
+    _log_in_place(det, nb)
     for i in range(nb):  # log L = -(e' E^-1 e + log det E + 2 log 2 pi) / 2
         t = np.uint64(t0 + i)
-        dst[lr, t] = -0.5 * (dst[nr, t] + math.log(det[i]) + 2.0 * LOG_2PI)
+        dst[lr, t] = -0.5 * (dst[nr, t] + det[i] + 2.0 * LOG_2PI)
 
 
 @njit(inline="always")
@@ -467,9 +483,9 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, top, keep, total):
             t = np.uint64(t0 + i)
             lw = src[wr + j, t]
             w[j, i] = (lw if keep[i] != 0.0 else lw + dst[lr + j, t]) - top[i]
-    for j in range(m):  # v_j = exp(u_j - top): one exp per weight
+    for j in range(m):  # v_j = exp(u_j - top): one exp per weight, vectorised
         for i in range(nb):
-            w[j, i] = math.exp(w[j, i]) if w[j, i] > UNDERFLOW else 0.0
+            w[j, i] = vector_exp_log.exp(w[j, i]) if w[j, i] > UNDERFLOW else 0.0
     for i in range(nb):
         total[i] = 0.0
     for j in range(m):
@@ -482,12 +498,19 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, top, keep, total):
             w[j, i] = floor + shrink * wj if (floor > 0.0) & (keep[i] == 0.0) else wj
     if floor > 0.0:  # log w+_j of the floored weight
         for j in range(m):
+            misses = 0
             for i in range(nb):
-                t = np.uint64(t0 + i)
-                dst[wr + j, t] = math.log(w[j, i])
+                misses += 0 if vector_exp_log.log_domain(w[j, i]) else 1
+            if misses == 0:  # vectorised
+                for i in range(nb):
+                    t = np.uint64(t0 + i)
+                    dst[wr + j, t] = vector_exp_log.log(w[j, i])
+            else:  # libm's zero, subnormal, ... (a floor below the normal floats)
+                for i in range(nb):
+                    t = np.uint64(t0 + i)
+                    dst[wr + j, t] = math.log(w[j, i])
     else:  # log w+_j = u_j - top - log sum v
-        for i in range(nb):
-            total[i] = math.log(total[i])
+        _log_in_place(total, nb)
         for j in range(m):
             for i in range(nb):
                 t = np.uint64(t0 + i)
