@@ -526,7 +526,7 @@ def _benchmark_arguments(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("--steps", type=_positive_int, default=20,
                        help="steps timed per repeat (the bank's at least 2000 / n)")
     bench.add_argument("--crossover-sizes", type=_positive_int, nargs="+",
-                       default=[1, 4, 16, 64, 256, 1024, 2048, 4096, 16384],
+                       default=[1, 4, 16, 64, 256, 512, 1024, 2048, 4096, 16384],
                        help="numbers of tracks at which the soa kernel's serial and "
                             "vectorised loops are timed")
     bench.add_argument("--filterpy-tracks", type=_positive_int, default=100,

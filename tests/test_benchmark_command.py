@@ -32,6 +32,7 @@ def test_benchmark_writes_both_tables(tmp_path):
     bank = pd.read_csv(tmp_path / "bank_throughput.csv")
     assert list(bank["n_tracks"]) == [1, 3]
     assert (bank.filter(like="vehicle_steps_per_s") > 0).all().all()
+    assert (bank["probe_threads_over_1thread"] > 0.2).all()  # the machine's thread scaling
     np.testing.assert_allclose(bank["speedup"], bank["bank_vehicle_steps_per_s"]
                                / bank["filterpy_vehicle_steps_per_s"], rtol=1e-3)
     np.testing.assert_allclose(bank["mmae_over_imm"], bank["fused_vehicle_steps_per_s"]

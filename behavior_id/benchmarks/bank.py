@@ -29,6 +29,13 @@ against the unfused step: the fused passes have no phases to time.
 
 :func:`run_crossover` times the soa kernel's serial pass against its threaded one (on one
 thread and on all) at small ``n``, the measurement behind ``SOA_PARALLEL_TRACKS``.
+
+What a second thread can give depends on the machine at the time: on the project's 2-core VM a
+compute-bound vectorised loop (:func:`thread_scaling`, no memory traffic to speak of) ran on
+two threads at times 1.36-1.45 times and at times 1.95-2.03 times its speed on one (the two
+virtual cores sharing one physical core's units, presumably, or not). Each row therefore has
+``probe_threads_over_1thread``, that loop's ratio measured right after the row's banks, to
+read the bank's own thread ratio against.
 """
 
 from __future__ import annotations
@@ -162,6 +169,40 @@ def _imm(n: int) -> MMAEBank:
                    transition=transition_matrix(len(MODELS), IMM_STAY))
     bank.kernel = "fused"  # its mixing leaves the soa buffer every step
     return bank
+
+
+@numba.njit(cache=True, parallel=True)
+def _probe(a, out, reps):
+    """Blocks of a 24-term polynomial per entry of ``a``: vectorised arithmetic, nothing else."""
+    for b in numba.prange(a.shape[0] // 512):
+        for _ in range(reps):
+            for i in range(b * 512, b * 512 + 512):
+                x, p = a[i], 1.0
+                for _ in range(24):
+                    p = p * x + 0.5
+                out[i] = p + 1e-9 * out[i]
+
+
+def thread_scaling(rounds: int = 10) -> float:
+    """How many times faster a compute-bound loop runs on all of numba's threads than on one.
+
+    The loop (:func:`_probe`, ~1 ms on one thread here) is timed on one thread and on all in
+    turn, ``rounds`` times; the ratio is of the best times. On a machine whose cores are all
+    its own it is the thread count; on a shared one, what the other cores gave just then.
+    """
+    a, out = np.linspace(0.1, 0.9, 20 * 512), np.zeros(20 * 512)
+    _probe(a, out, 1)  # compiled outside the timing
+    best = {1: np.inf, None: np.inf}
+
+    def timed() -> float:
+        start = time.perf_counter()
+        _probe(a, out, 20)
+        return time.perf_counter() - start
+
+    for _ in range(rounds):
+        for count in best:
+            best[count] = min(best[count], timed() if count is None else _threads(count, timed))
+    return best[1] / best[None]
 
 
 def _threads(count: int, fn: Callable[[], float]) -> float:
@@ -307,6 +348,7 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
         seconds = time_banks(n, bank_steps, {
             "unfused": (_unfused, None), "fused_1thread": (_fused, 1), "fused": (_fused, None),
             "soa_1thread": (_soa, 1), "soa": (_soa, None), "imm": (_imm, None)})
+        probe = thread_scaling()  # what a second thread could give, just after the banks
         rate = {name: n * bank_steps / t for name, t in seconds.items()}
         imm = rate["imm"]
         ours = rate["soa"]
@@ -319,7 +361,7 @@ def run_benchmark(sizes: Sequence[int], steps: int, filterpy_tracks: int,
                      "bank_peak_rss_mib": peak_rss_mib(footprint, "mmae", n, steps),
                      "imm_peak_rss_mib": peak_rss_mib(footprint, "imm", n, steps),
                      "filterpy_peak_rss_mib": peak_rss_mib(footprint, "filterpy", timed, steps),
-                     "threads": threads,
+                     "threads": threads, "probe_threads_over_1thread": probe,
                      "unfused_vehicle_steps_per_s": rate["unfused"],
                      **{f"{name}_vehicle_steps_per_s": rate[name]
                         for name in ("fused_1thread", "fused", "soa_1thread", "soa")},
