@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 
+import numba
 import numpy as np
 import pytest
 from test_bank_kernels import random_bank
@@ -72,6 +73,7 @@ def test_without_the_tbb_wheel_the_layer_is_workqueue(monkeypatch):
 
 
 @pytest.mark.skipif(threading_layer.CHOSEN != "tbb", reason="workqueue is not thread-safe")
+@pytest.mark.skipif(numba.get_num_threads() < 2, reason="one numba thread: nothing threaded")
 @pytest.mark.parametrize("kernel", ["fused", "soa"])
 def test_two_python_threads_step_threaded_banks_at_once(kernel, monkeypatch):
     """TBB takes concurrent launches (workqueue aborts the process); each bank's numbers are
@@ -94,5 +96,6 @@ def test_two_python_threads_step_threaded_banks_at_once(kernel, monkeypatch):
         t.start()
     for t in threads:
         t.join(timeout=300)
+        assert not t.is_alive()
     for seed in (0, 1):
         np.testing.assert_array_equal(together[seed][0], alone[seed][0])

@@ -294,21 +294,20 @@ def series_sin_cos(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(inline="always")
-def _log_in_place(a, nb):
-    """``a[:nb] = log a[:nb]``, vectorised where it can be.
+def _log_in_place(a, kept, nb):
+    """``a[:nb] = log a[:nb]``, vectorised, and libm for an entry outside its domain.
 
-    By :mod:`.vector_exp_log` when every entry is in its domain, else by libm, which also
-    gives zero, negative, subnormal, infinite and NaN arguments their values.
+    :mod:`.vector_exp_log` for every entry (a vectorised loop), then libm for each one that is
+    not a positive normal float (zero, negative, subnormal, infinite, NaN), whose value it
+    gives; so a track's numbers do not depend on the other tracks of its block. ``kept``
+    ``(>= nb,)`` is scratch (the arguments, for the second loop).
     """
-    misses = 0
     for i in range(nb):
-        misses += 0 if vector_exp_log.log_domain(a[i]) else 1
-    if misses == 0:
-        for i in range(nb):
-            a[i] = vector_exp_log.log(a[i])
-    else:
-        for i in range(nb):
-            a[i] = math.log(a[i])
+        kept[i] = a[i]
+        a[i] = vector_exp_log.log(a[i])
+    for i in range(nb):
+        if not vector_exp_log.log_domain(kept[i]):
+            a[i] = math.log(kept[i])
 
 
 @njit(inline="always")
@@ -444,7 +443,7 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
         _predict_update(src, dst, c, z, j, m, o, t, lateral[0, i], lateral[1, i], cc, d,
                         lateral[2, i], det, i)
     lr, nr = 15 * m + j, 16 * m + j
-    _log_in_place(det, nb)
+    _log_in_place(det, sn, nb)  # sn is free again (the sines were used above)
     for i in range(nb):  # log L = -(e' E^-1 e + log det E + 2 log 2 pi) / 2
         t = np.uint64(t0 + i)
         dst[lr, t] = -0.5 * (dst[nr, t] + det[i] + 2.0 * LOG_2PI)
@@ -498,19 +497,15 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, top, keep, total):
             w[j, i] = floor + shrink * wj if (floor > 0.0) & (keep[i] == 0.0) else wj
     if floor > 0.0:  # log w+_j of the floored weight
         for j in range(m):
-            misses = 0
-            for i in range(nb):
-                misses += 0 if vector_exp_log.log_domain(w[j, i]) else 1
-            if misses == 0:  # vectorised
-                for i in range(nb):
-                    t = np.uint64(t0 + i)
-                    dst[wr + j, t] = vector_exp_log.log(w[j, i])
-            else:  # libm's zero, subnormal, ... (a floor below the normal floats)
-                for i in range(nb):
+            for i in range(nb):  # vectorised
+                t = np.uint64(t0 + i)
+                dst[wr + j, t] = vector_exp_log.log(w[j, i])
+            for i in range(nb):  # libm's value outside the domain (a floor below the normals)
+                if not vector_exp_log.log_domain(w[j, i]):
                     t = np.uint64(t0 + i)
                     dst[wr + j, t] = math.log(w[j, i])
     else:  # log w+_j = u_j - top - log sum v
-        _log_in_place(total, nb)
+        _log_in_place(total, xs, nb)  # xs is filled afresh below
         for j in range(m):
             for i in range(nb):
                 t = np.uint64(t0 + i)

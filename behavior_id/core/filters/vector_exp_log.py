@@ -6,11 +6,11 @@ and the soa step (:mod:`.soa_step`) spends ~37 of ~145 ns per vehicle-step in se
 its loops, which then vectorise. Both are within a few ulp of libm on their domains
 (``tests/test_vector_exp_log.py`` checks millions of points against numpy).
 
-**exp**, for ``-708 <= x <= 709`` (the soa step takes ``x > UNDERFLOW = -700``): with
+**exp**, for ``-708 <= x <= 709`` (0 below; the soa step takes ``x > UNDERFLOW = -700``): with
 ``k = round(x / ln 2)`` and ``r = x - k ln 2`` (Cody and Waite: ``ln 2`` in two parts, so
 ``k ln2_hi`` is exact), ``|r| <= ln 2 / 2`` and
 
-    exp x = 2^k exp r,   exp r = sum_{i <= 13} r^i / i!   (the rest < 5e-18 relative).
+    exp x = 2^k exp r,   exp r = sum_{i <= 13} r^i / i!   (the rest < 7e-18 relative).
 
 ``k`` is rounded by adding ``1.5 * 2^52`` (the sum's last bit is the unit), and ``2^k`` is
 made from its bits, ``(k + 1023) << 52``.
@@ -84,12 +84,17 @@ def horner(terms, y):
 
 @njit(inline="always")
 def exp(x):
-    """``e^x`` for ``-708 <= x <= 709`` (module docstring); branch-free."""
+    """``e^x`` for ``-708 <= x <= 709`` (module docstring), 0 below; branch-free.
+
+    Below -708 the value would be subnormal, and the reduction wrong (it gives -inf, NaN or
+    huge negatives there): it is 0, as glibc's is below -745. Above 709 the value is wrong.
+    """
     t = x * _LOG2E + _SHIFTER
     kf = t - _SHIFTER  # k = round(x / ln 2), as a float
     k = _bits(t) - _bits(_SHIFTER)  # and as an integer: the low bits of t
     r = (x - kf * _LN2_HI) - kf * _LN2_LO  # |r| <= ln 2 / 2
-    return horner(_EXP_TERMS, r) * _from_bits((k + 1023) << 52)  # exp r * 2^k
+    value = horner(_EXP_TERMS, r) * _from_bits((k + 1023) << 52)  # exp r * 2^k
+    return 0.0 if x < -708.0 else value
 
 
 @njit(inline="always")
