@@ -2,7 +2,10 @@
 
 numba picks its layer at the first threaded launch (``numba.get_num_threads()`` is one), so
 this module sets it on import, and the kernels' modules import it. ``NUMBA_THREADING_LAYER``,
-if set, wins.
+if set, wins. The choice is made in ``numba.config``, not in the environment (which child
+processes would inherit); numba rereads its configuration from the environment when a
+``NUMBA_*`` variable changes in the process before the first launch, and then takes its own
+choice, which is TBB too where it loaded.
 
 Why not numba's own choice (TBB if it loads, else OpenMP): GNU OpenMP kills a child forked
 after its parent used it ("fork() called from a process already using GNU OpenMP"), and the
