@@ -15,20 +15,39 @@ from behavior_id.core.filters import soa_step, vector_exp_log
 RNG = np.random.default_rng(17)
 
 
-@njit(cache=True)
+@njit
+def elementwise(f, x):
+    """``f`` of each entry of ``x``, compiled (``f`` inlined as in the soa step's loops)."""
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = f(x[i])
+    return out
+
+
+@njit
+def _libm_exp(x):
+    return math.exp(x)
+
+
+@njit
+def _libm_log(x):
+    return math.log(x)
+
+
 def libm_exp(x):
-    out = np.empty_like(x)
-    for i in range(x.shape[0]):
-        out[i] = math.exp(x[i])
-    return out
+    return elementwise(_libm_exp, x)
 
 
-@njit(cache=True)
 def libm_log(x):
-    out = np.empty_like(x)
-    for i in range(x.shape[0]):
-        out[i] = math.log(x[i])
-    return out
+    return elementwise(_libm_log, x)
+
+
+def vector_exp(x):
+    return elementwise(vector_exp_log.exp, x)
+
+
+def vector_log(x):
+    return elementwise(vector_exp_log.log, x)
 
 
 def ulps(got, want):
@@ -38,19 +57,19 @@ def ulps(got, want):
 def test_exp_is_within_two_ulps_of_libm_on_its_domain():
     x = np.concatenate([np.linspace(-708.0, 709.0, 2_000_001), RNG.uniform(-1.0, 1.0, 10**6),
                         -np.logspace(-300, 2.8, 10**5), [0.0, -0.0, soa_step.UNDERFLOW]])
-    assert ulps(vector_exp_log.exp_array(x), libm_exp(x)).max() <= 2.0
+    assert ulps(vector_exp(x), libm_exp(x)).max() <= 2.0
 
 
 def test_exp_rounds_k_both_ways_at_the_half_points():
     k = np.arange(-1000, 1000)
     half = (k + 0.5) * np.log(2.0)
     x = np.concatenate([np.nextafter(half, -np.inf), half, np.nextafter(half, np.inf)])
-    assert ulps(vector_exp_log.exp_array(x), libm_exp(x)).max() <= 2.0
+    assert ulps(vector_exp(x), libm_exp(x)).max() <= 2.0
 
 
 def test_exp_is_zero_below_its_domain_and_nan_stays_nan():
     x = np.array([-708.5, -745.0, -1e6, -np.inf, np.nan])
-    np.testing.assert_array_equal(vector_exp_log.exp_array(x), [0.0, 0.0, 0.0, 0.0, np.nan])
+    np.testing.assert_array_equal(vector_exp(x), [0.0, 0.0, 0.0, 0.0, np.nan])
 
 
 def test_log_is_within_four_ulps_of_libm_on_the_normal_floats():
@@ -60,7 +79,7 @@ def test_log_is_within_four_ulps_of_libm_on_the_normal_floats():
         np.ldexp(1.0, np.arange(-1022, 1024)),             # exact powers of two: log is e ln 2
         [np.sqrt(2.0), np.nextafter(np.sqrt(2.0), 0.0), np.nextafter(np.sqrt(2.0), 2.0),
          vector_exp_log.MIN_NORMAL, np.finfo(float).max, 1.0]])
-    got, want = vector_exp_log.log_array(x), libm_log(x)
+    got, want = vector_log(x), libm_log(x)
     assert got[x == 1.0].tolist() == [0.0] * int((x == 1.0).sum())
     assert ulps(got[x != 1.0], want[x != 1.0]).max() <= 4.0
 
@@ -77,10 +96,10 @@ def test_an_argument_outside_the_domain_takes_libm_and_leaves_the_others_alone(o
     """The odd entry gets libm's value (NaN, -inf, the subnormal's log); every other entry
     keeps the value it has without the odd one beside it, within 4 ulps of libm."""
     good = np.exp(RNG.uniform(-50.0, 50.0, 30))
-    alone = good.copy()
-    soa_step._log_in_place(alone, np.empty(30), 30)
-    mixed = np.concatenate([good[:10], [odd], good[10:]])
-    soa_step._log_in_place(mixed, np.empty(31), 31)
+    alone = np.empty(30)
+    soa_step._log_of(good, alone, 30)
+    mixed = np.empty(31)
+    soa_step._log_of(np.concatenate([good[:10], [odd], good[10:]]), mixed, 31)
     np.testing.assert_array_equal(mixed[10], libm_log(np.array([odd]))[0])
     np.testing.assert_array_equal(np.delete(mixed, 10), alone)
     assert ulps(alone, libm_log(good)).max() <= 4.0

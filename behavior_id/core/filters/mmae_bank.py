@@ -132,11 +132,11 @@ KERNEL = "unfused"
 #: Tracks from which the soa kernel splits its blocks over numba's threads (:func:`.soa_step.
 #: soa_step_parallel`); below it, or with one thread (``NUMBA_NUM_THREADS=1``,
 #: ``numba.set_num_threads(1)``), the serial kernel, which launches no threads: the threaded
-#: kernel on one thread ran ~10 % slower than the serial one. Measured by ``behavior-id
-#: benchmark`` (``soa_crossover.csv``) on numba's TBB layer: two threads ran 0.86-0.88 times
-#: the serial kernel at 512 tracks (one block), 1.10-1.14 times at 1 024 in three runs when
-#: the machine's second core gave little, 1.59 in one when it gave a whole core. (On the
-#: workqueue layer, whose launch costs more, the crossover had been 2 048.)
+#: kernel on one thread trails it by a few percent. Measured by ``behavior-id benchmark``
+#: (``soa_crossover.csv``) on numba's TBB layer: two threads ran 0.86-0.94 times the serial
+#: kernel at 512 tracks (one block, four runs), 1.10-1.59 times at 1 024 (five runs; the
+#: machine's second core gives from little to a whole core). (On the workqueue layer, whose
+#: launch costs more, the crossover had been 2 048.)
 SOA_PARALLEL_TRACKS = 1024
 
 class MMAEBank:

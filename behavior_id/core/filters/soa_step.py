@@ -41,9 +41,9 @@ machine (``docs/performance.md``):
   phase is in [0, pi]), since a loop of ``math.sin`` calls is not vectorised: numba uses
   Intel's SVML only with an SVML-patched LLVM, which llvmlite's wheels are not (``numba -s``:
   "SVML Operational: False"). ``log`` and ``exp`` are polynomials on the floats' bits
-  (:mod:`.vector_exp_log`, within 1-3 ulp of libm), libm taking a block with a ``log``
-  argument outside the positive normal floats; ``sin`` and ``cos`` take libm only for a
-  track inside its lane change's window whose phase is outside the series' range.
+  (:mod:`.vector_exp_log`, within 1-3 ulp of libm), libm giving a ``log`` argument outside
+  the positive normal floats its value (:func:`_log_of`); ``sin`` and ``cos`` take libm only
+  for a track inside its lane change's window whose phase is outside the series' range.
 
 Per track and model the step computes
 
@@ -294,20 +294,18 @@ def series_sin_cos(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(inline="always")
-def _log_in_place(a, kept, nb):
-    """``a[:nb] = log a[:nb]``, vectorised, and libm for an entry outside its domain.
+def _log_of(a, out, nb):
+    """``out[:nb] = log a[:nb]``, vectorised, and libm for an entry outside its domain.
 
     :mod:`.vector_exp_log` for every entry (a vectorised loop), then libm for each one that is
     not a positive normal float (zero, negative, subnormal, infinite, NaN), whose value it
-    gives; so a track's numbers do not depend on the other tracks of its block. ``kept``
-    ``(>= nb,)`` is scratch (the arguments, for the second loop).
+    gives; so a track's numbers do not depend on the other tracks of its block.
     """
     for i in range(nb):
-        kept[i] = a[i]
-        a[i] = vector_exp_log.log(a[i])
+        out[i] = vector_exp_log.log(a[i])
     for i in range(nb):
-        if not vector_exp_log.log_domain(kept[i]):
-            a[i] = math.log(kept[i])
+        if not vector_exp_log.log_domain(a[i]):
+            out[i] = math.log(a[i])
 
 
 @njit(inline="always")
@@ -443,10 +441,10 @@ def _filters(src, dst, tp, c, z, j, m, t0, nb, det, sn, cs, lateral):
         _predict_update(src, dst, c, z, j, m, o, t, lateral[0, i], lateral[1, i], cc, d,
                         lateral[2, i], det, i)
     lr, nr = 15 * m + j, 16 * m + j
-    _log_in_place(det, sn, nb)  # sn is free again (the sines were used above)
+    _log_of(det, sn, nb)  # into sn, free again (the sines were used above)
     for i in range(nb):  # log L = -(e' E^-1 e + log det E + 2 log 2 pi) / 2
         t = np.uint64(t0 + i)
-        dst[lr, t] = -0.5 * (dst[nr, t] + det[i] + 2.0 * LOG_2PI)
+        dst[lr, t] = -0.5 * (dst[nr, t] + sn[i] + 2.0 * LOG_2PI)
 
 
 @njit(inline="always")
@@ -497,20 +495,17 @@ def _mix(src, dst, x_mix, P_mix, c, m, t0, nb, xs, pu, w, top, keep, total):
             w[j, i] = floor + shrink * wj if (floor > 0.0) & (keep[i] == 0.0) else wj
     if floor > 0.0:  # log w+_j of the floored weight
         for j in range(m):
-            for i in range(nb):  # vectorised
+            _log_of(w[j], xs, nb)  # into xs, filled afresh below
+            for i in range(nb):
                 t = np.uint64(t0 + i)
-                dst[wr + j, t] = vector_exp_log.log(w[j, i])
-            for i in range(nb):  # libm's value outside the domain (a floor below the normals)
-                if not vector_exp_log.log_domain(w[j, i]):
-                    t = np.uint64(t0 + i)
-                    dst[wr + j, t] = math.log(w[j, i])
+                dst[wr + j, t] = xs[i]
     else:  # log w+_j = u_j - top - log sum v
-        _log_in_place(total, xs, nb)  # xs is filled afresh below
+        _log_of(total, xs, nb)  # into xs, filled afresh below
         for j in range(m):
             for i in range(nb):
                 t = np.uint64(t0 + i)
                 dst[wr + j, t] = (src[wr + j, t] + dst[lr + j, t] - top[i]
-                                       - total[i])
+                                       - xs[i])
     for j in range(m):  # a kept prior, exactly
         for i in range(nb):
             t = np.uint64(t0 + i)

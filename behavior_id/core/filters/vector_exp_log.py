@@ -4,7 +4,7 @@ A loop of ``math.exp`` or ``math.log`` calls stays scalar (numba's LLVM has no v
 and the soa step (:mod:`.soa_step`) spends ~37 of ~145 ns per vehicle-step in seven of them
 (``log det E`` per model, ``exp`` per weight, ``log`` of the weights' sum). These inline into
 its loops, which then vectorise. Both are within a few ulp of libm on their domains
-(``tests/test_vector_exp_log.py`` checks millions of points against numpy).
+(``tests/test_vector_exp_log.py`` checks millions of points against glibc's).
 
 **exp**, for ``-708 <= x <= 709`` (0 below; the soa step takes ``x > UNDERFLOW = -700``): with
 ``k = round(x / ln 2)`` and ``r = x - k ln 2`` (Cody and Waite: ``ln 2`` in two parts, so
@@ -115,21 +115,3 @@ def log(x):
 def log_domain(x):
     """Whether :func:`log` takes ``x``: positive, normal and finite (not NaN)."""
     return (x >= MIN_NORMAL) & (x <= 1.7976931348623157e308)
-
-
-@njit(cache=True)
-def exp_array(x):
-    """:func:`exp` of each entry of a 1-d array (for the tests and the benchmark)."""
-    out = x.copy()
-    for i in range(x.shape[0]):
-        out[i] = exp(x[i])
-    return out
-
-
-@njit(cache=True)
-def log_array(x):
-    """:func:`log` of each entry of a 1-d array of positive normal floats (for the tests)."""
-    out = x.copy()
-    for i in range(x.shape[0]):
-        out[i] = log(x[i])
-    return out
